@@ -2,7 +2,10 @@
 the maps benchmarks (bench_maps.py, relocalisation.py), then one summary against the goals.
 
 Each script runs in its own process (memory figures start clean; one failure does not stop
-the rest) and writes bench/results/<name>.json; this writes bench/results/summary.json.
+the rest) and writes bench/results/<name>.json; this writes bench/results/summary.json, whose
+"goals" list has one entry per figure: {name, goal, measured, unit, met} (met: true / false /
+null where the figure has no goal), plus figure, what and note for the tables. Names are
+unique and stable across runs; add a figure with one `row(...)` call in `goals()`.
 Where a goal is missed, the script concerned runs once more under pyinstrument (detection: the
 10k window only) and the profile goes to bench/results/*_profile.txt.
 
@@ -79,6 +82,12 @@ def _get(d, *path):
     return d
 
 
+def slug(text: str) -> str:
+    """Figure name from its description ("1 detection at 10,000" -> "1_detection_at_10000")."""
+    out = "".join(c if c.isalnum() else "_" for c in text.lower().replace(",", ""))
+    return "_".join(filter(None, out.split("_")))
+
+
 def goals(results: dict[str, dict | None]) -> list[dict]:
     det, be, off = results.get("detection"), results.get("backend"), results.get("offline")
     live, mem = results.get("live"), results.get("memory")
@@ -86,15 +95,16 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
     b1, b10 = _point(be, 1000), _point(be, 10000)
     rows = []
 
-    def row(figure, what, goal, value, unit, ok, note=""):
+    def row(figure, what, goal, value, unit, ok, note="", name=None):
         rows.append(
             {
-                "figure": figure,
-                "what": what,
+                "name": name or slug(f"{figure} {what}"),
                 "goal": goal,
                 "measured": value,
                 "unit": unit,
-                "pass": ok,
+                "met": ok,
+                "figure": figure,
+                "what": what,
                 "note": note,
             }
         )
@@ -111,6 +121,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "ms",
         None if v is None else v <= 2.0,
         f"p95 {_get(d10, 'fast', 'total', 'p95_ms'):.2f} ms" if v is not None else "",
+        name="detection_10k_median",
     )
     v = _get(d100, "fast", "total", "median_ms")
     row(
@@ -121,6 +132,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "ms",
         None if v is None else v <= 20.0,
         f"p95 {_get(d100, 'fast', 'total', 'p95_ms'):.2f} ms" if v is not None else "",
+        name="detection_100k_median",
     )
     v = _get(d10, "speedup_median")
     measured = _get(d10, "reference", "measured")
@@ -132,6 +144,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "x",
         None if v is None else v >= 50.0,
         "reference measured" if measured else "reference extrapolated",
+        name="detection_10k_speedup",
     )
     v = _get(b10, "odometry_update", "median_ms")
     row(
@@ -142,6 +155,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "ms",
         None if v is None else v <= 0.5,
         f"p95 {_get(b10, 'odometry_update', 'p95_ms'):.2f} ms" if v is not None else "",
+        name="isam2_odometry_update_10k_median",
     )
     v = _get(b10, "loop_update", "median_ms")
     row(
@@ -152,6 +166,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "ms",
         None if v is None else v <= 10.0,
         f"p95 {_get(b10, 'loop_update', 'p95_ms'):.2f} ms" if v is not None else "",
+        name="isam2_loop_update_10k_median",
     )
     v = _get(off, "realtime_factor")
     row(
@@ -161,6 +176,7 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         v,
         "x real time",
         None if v is None else v >= 1000.0,
+        name="offline_throughput_1h",
     )
     # issue 11 §4: maps and relocalisation
     maps, reloc = results.get("maps"), results.get("relocalisation")
@@ -247,6 +263,32 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
             None if v is None else v >= limit,
             f"{a['sessions']} sessions",
         )
+    real = results.get("real_data")
+    if real:
+        row(
+            "real",
+            "real-data evaluation, wall time",
+            "-",
+            real.get("wall_s"),
+            "s",
+            None,
+            f"{real.get('sessions')} sessions, {real.get('jobs')} jobs",
+            name="real_data_wall_time",
+        )
+        by_dataset: dict[str, list[float]] = {}
+        for r in real.get("rows", []):
+            by_dataset.setdefault(r["dataset"], []).append(r.get("wall_time_s") or 0.0)
+        for d, walls in by_dataset.items():
+            row(
+                "real",
+                f"{d}: longest session, wall time",
+                "-",
+                max(walls),
+                "s",
+                None,
+                f"{len(walls)} sessions, {sum(walls):.0f} s in all",
+                name=f"real_data_{d}_longest_session_wall_time",
+            )
     for d, a in ragg.items():
         if d != "all":
             row(
@@ -310,6 +352,8 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         if _get(mem, "per_10k", "peak_rss_delta_mb")
         else "",
     )
+    names = [r["name"] for r in rows]
+    assert len(names) == len(set(names)), f"figure names repeat: {names}"
     return rows
 
 
@@ -321,7 +365,7 @@ def print_summary(rows: list[dict]) -> None:
             r["goal"],
             r["measured"],
             r["unit"],
-            {True: "PASS", False: "FAIL", None: "-"}[r["pass"]],
+            {True: "PASS", False: "FAIL", None: "-"}[r["met"]],
             r["note"],
         ]
         for r in rows
@@ -340,7 +384,7 @@ def markdown(rows: list[dict], machine: dict) -> str:
         v = "-" if r["measured"] is None else f"{wl.fmt(r['measured'])} {r['unit']}"
         if r["note"]:
             v += f" ({r['note']})"
-        res = {True: "pass", False: "**miss**", None: ""}[r["pass"]]
+        res = {True: "pass", False: "**miss**", None: ""}[r["met"]]
         lines.append(f"| {r['figure']} | {r['what']} | {r['goal']} | {v} | {res} |")
     lines.append("")
     lines.append(
@@ -375,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = goals(results)
     profiles = {}
     if not args.smoke and not args.no_profile:
-        missed = {r["figure"] for r in rows if r["pass"] is False}
+        missed = {r["figure"] for r in rows if r["met"] is False}
         if 1 in missed and results.get("detection"):
             print("\n=== profile: detection at 10k keyframes ===", flush=True)
             _run("bench_detection.py", ["--sizes", "10000", "--profile", *extra], 600)

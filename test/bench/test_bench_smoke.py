@@ -107,7 +107,11 @@ def test_run_all_summary(tmp_path):
             "offline": {"realtime_factor": 999.0, "data_duration_s": 3600},
         }
     )
-    verdict = {r["goal"]: r["pass"] for r in rows if r["goal"] != "-" and r["figure"] in (1, 2, 3)}
+    for r in rows:  # issue 14 §5: one entry per figure, {name, goal, measured, unit, met}
+        assert {"name", "goal", "measured", "unit", "met"} <= set(r), r
+    assert len({r["name"] for r in rows}) == len(rows)
+    assert {r["name"]: r["met"] for r in rows}["isam2_loop_update_10k_median"] is True
+    verdict = {r["goal"]: r["met"] for r in rows if r["goal"] != "-" and r["figure"] in (1, 2, 3)}
     assert verdict == {
         "<= 2 ms": True,
         "<= 20 ms": True,
@@ -127,16 +131,28 @@ def test_run_all_summary(tmp_path):
         },
         "all": {"mean_ate_reduction_3_true": 0.5, "sessions": 8},
     }
-    real = {
-        r["what"]: r["pass"]
-        for r in run_all.goals({"real_data": {"aggregates": agg}})
-        if r["figure"] == "real"
+    real_data = {
+        "aggregates": agg,
+        "wall_s": 812.0,
+        "sessions": 2,
+        "jobs": 1,
+        "rows": [
+            {"dataset": "ipin", "wall_time_s": 300.0},
+            {"dataset": "ipin", "wall_time_s": 500.0},
+        ],
     }
+    got = run_all.goals({"real_data": real_data})
+    real = {r["what"]: r["met"] for r in got if r["figure"] == "real" and r["goal"] != "-"}
     assert real == {
         "ipin: mean precision": True,
         "ipin: mean recall": False,
         "all: mean ATE reduction, sessions with >= 3 true closures": True,
         "ipin: sessions the closures made worse (ATE > 1.02x odometry)": False,
+    }
+    walls = {r["name"]: r["measured"] for r in got if "wall_time" in r["name"]}
+    assert walls == {
+        "real_data_wall_time": 812.0,
+        "real_data_ipin_longest_session_wall_time": 500.0,
     }
 
 
