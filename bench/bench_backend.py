@@ -31,8 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import workload as wl
 
 from wifi_loop_closure.core.backend import PoseGraphBackend
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.types import LoopClosure
+from wifi_loop_closure.params import Config
 
 NAME = "backend"
 REVISIT_RADIUS_M = 1.5

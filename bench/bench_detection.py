@@ -35,10 +35,10 @@ import workload as wl
 
 from wifi_loop_closure.core.detector import LoopClosureDetector
 from wifi_loop_closure.core.fingerprint import Fingerprint
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.reference import candidates_literal, similarity_literal
 from wifi_loop_closure.core.similarity import SimilarityModel
 from wifi_loop_closure.core.verification import SequenceVerifier
+from wifi_loop_closure.params import Config
 
 NAME = "detection"
 

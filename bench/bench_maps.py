@@ -30,9 +30,9 @@ import workload as wl
 from wifi_loop_closure.core.backend import PoseGraphBackend
 from wifi_loop_closure.core.detector import LoopClosureDetector
 from wifi_loop_closure.core.map_store import MapFactor, WifiMap, load_map, save_map
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.planar import between
 from wifi_loop_closure.core.types import Keyframe
+from wifi_loop_closure.params import Config
 
 GOALS = {"save_s": 1.0, "load_s": 1.0, "search_ms": 5.0}
 

@@ -29,7 +29,7 @@ from bench_backend import DELAY_KEYFRAMES, RevisitClosures
 
 from wifi_loop_closure.core.backend import PoseGraphBackend
 from wifi_loop_closure.core.detector import LoopClosureDetector
-from wifi_loop_closure.core.params import Config
+from wifi_loop_closure.params import Config
 
 NAME = "memory"
 MB = 2.0**20

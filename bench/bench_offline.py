@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import workload as wl
 
 from wifi_loop_closure import pipeline
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.dataloaders.rosbag import RosbagLoader
+from wifi_loop_closure.params import Config
 from wifi_loop_closure.sim.output import write_run
 
 NAME = "offline"

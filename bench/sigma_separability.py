@@ -19,11 +19,11 @@ import numpy as np
 from scipy.stats import rankdata
 
 from wifi_loop_closure.core.fingerprint import FingerprintFilter
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.similarity import SimilarityModel
 from wifi_loop_closure.core.types import AccessPointReading
 from wifi_loop_closure.dataloaders.base import LoaderStats
 from wifi_loop_closure.dataloaders.ms_ilc import floor_dir, read_trace
+from wifi_loop_closure.params import Config
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ms_ilc2020"
 

@@ -1,5 +1,5 @@
 # Parameters of wifi_loop_closure, valid for all of its nodes (`/**`).
-# Names, ranges and descriptions: wifi_loop_closure/core/params.py and README.md.
+# Names, ranges and descriptions: wifi_loop_closure/*/params.py and docs/parameters.md.
 /**:
   ros__parameters:
     fingerprint:

@@ -71,7 +71,7 @@ FILE_SUFFIXES = {"py", "md", "yaml", "json", "csv", "txt", "db", "png", "tum", "
 
 
 def test_documented_parameters_exist():
-    from wifi_loop_closure.core.params import SCHEMA
+    from wifi_loop_closure.params import SCHEMA
 
     names = {p.name for p in SCHEMA}
     sections = {p.section for p in SCHEMA}

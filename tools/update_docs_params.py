@@ -9,7 +9,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from wifi_loop_closure.core.params import markdown_table  # noqa: E402
+from wifi_loop_closure.params import markdown_table  # noqa: E402
 
 BEGIN, END = "<!-- params:begin -->", "<!-- params:end -->"
 PAGE = REPO / "docs" / "parameters.md"

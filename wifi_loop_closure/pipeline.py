@@ -22,10 +22,10 @@ from wifi_loop_closure.core.events import (
 from wifi_loop_closure.core.keyframer import Keyframer
 from wifi_loop_closure.core.map_builder import build_map
 from wifi_loop_closure.core.map_store import WifiMap
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.pose_graph import PoseGraph
 from wifi_loop_closure.core.types import Keyframe, LoopClosure
 from wifi_loop_closure.dataloaders.base import DataLoader
+from wifi_loop_closure.params import Config
 from wifi_loop_closure.progress import progress as report_progress
 
 

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from wifi_loop_closure.core import params
-from wifi_loop_closure.core.params import Config, ParameterError, load_config
+from wifi_loop_closure import params
+from wifi_loop_closure.params import Config, ParameterError, load_config
 
 REPO = Path(__file__).resolve().parents[2]
 PARAMS_FILE = REPO / "config" / "wifi_loop_closure.yaml"
@@ -29,7 +29,7 @@ def test_params_file_holds_exactly_the_defaults():
     assert set(params.read_params_file(PARAMS_FILE)) == {p.name for p in params.SCHEMA}
     assert PARAMS_FILE.read_text() == params.to_params_yaml(), (
         "config/wifi_loop_closure.yaml is out of date: regenerate with "
-        "python -c 'from wifi_loop_closure.core.params import to_params_yaml; "
+        "python -c 'from wifi_loop_closure.params import to_params_yaml; "
         'print(to_params_yaml(), end="")\''
     )
 

@@ -26,9 +26,9 @@ from wifi_loop_closure import (
     topics,
 )
 from wifi_loop_closure.core.messages import loop_closure_from_msg, stamp_seconds
-from wifi_loop_closure.core.params import load_config
 from wifi_loop_closure.dataloaders.rosbag import RosbagLoader
 from wifi_loop_closure.nodes import qos
+from wifi_loop_closure.params import load_config
 from wifi_loop_closure_msgs.msg import LoopClosure
 
 SIM_DURATION_S = 600  # ~590 keyframes, 5 loop closures; 60 s of replay at --rate 10

@@ -29,9 +29,9 @@ from wifi_loop_closure import pipeline, results, topics
 from wifi_loop_closure.core.alignment import fit_rigid_2d
 from wifi_loop_closure.core.map_store import load_map, save_map
 from wifi_loop_closure.core.messages import pose2_from_pose, stamp_seconds
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.dataloaders.rosbag import RosbagLoader
 from wifi_loop_closure.nodes import qos
+from wifi_loop_closure.params import Config
 
 pytestmark = pytest.mark.timing
 RATE = 10.0

@@ -15,7 +15,7 @@ from node_testutil import domain_id, ros_context
 from rclpy.parameter import Parameter
 from timing import scaled
 
-from wifi_loop_closure.core import params as schema
+from wifi_loop_closure import params as schema
 from wifi_loop_closure.core.params import ParameterError
 from wifi_loop_closure.nodes.ros_params import declare_from_schema
 

@@ -47,13 +47,13 @@ class LogCapture:
 
 
 def settings(**overrides):
-    """The default scanner settings with some fields changed (no range check: tests go fast)."""
+    """The default scanner parameters with some fields changed (no range check: tests go fast)."""
     from dataclasses import replace
 
-    from wifi_loop_closure.core.params import Config
-    from wifi_loop_closure.scanner.settings import ScannerSettings
+    from wifi_loop_closure.params import Config
+    from wifi_loop_closure.scanner.params import ScannerParams
 
-    return replace(ScannerSettings.from_config(Config()), **overrides)
+    return replace(ScannerParams.from_config(Config()), **overrides)
 
 
 def step_until(scanner, predicate, timeout_s=10.0):

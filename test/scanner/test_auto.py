@@ -3,7 +3,7 @@
 import pytest
 from scanner_testutil import settings
 
-from wifi_loop_closure.core.params import Config
+from wifi_loop_closure.params import Config
 from wifi_loop_closure.scanner.airodump_backend import AirodumpScanner
 from wifi_loop_closure.scanner.auto import Machine, choose
 from wifi_loop_closure.scanner.backends import make_scanner

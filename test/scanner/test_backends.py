@@ -2,7 +2,7 @@
 
 import pytest
 
-from wifi_loop_closure.core.params import Config, ParameterError
+from wifi_loop_closure.params import Config, ParameterError
 from wifi_loop_closure.scanner.airodump_backend import AirodumpScanner
 from wifi_loop_closure.scanner.backends import make_scanner
 from wifi_loop_closure.scanner.iw_backend import IwScanner

@@ -7,7 +7,7 @@ import argparse
 import yaml
 
 from wifi_loop_closure.cli.errors import CliError
-from wifi_loop_closure.core.params import Config, load_config_as_nodes
+from wifi_loop_closure.params import Config, load_config_as_nodes
 
 
 def add_config_arguments(p: argparse.ArgumentParser) -> None:

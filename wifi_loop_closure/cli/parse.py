@@ -105,7 +105,7 @@ def _boottime_now() -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wifi_loop_closure.core.params import SCANNER, load_config
+    from wifi_loop_closure.params import SCANNER, load_config
     from wifi_loop_closure.scanner.airodump_csv import parse_airodump_csv, split_dumps
     from wifi_loop_closure.scanner.iw_scan import parse_iw_scan
     from wifi_loop_closure.scanner.iwlist_scan import parse_iwlist_scan

@@ -9,8 +9,8 @@ from pathlib import Path
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.cli.errors import CliError
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.dataloaders.base import DataLoader, LoaderError
+from wifi_loop_closure.params import Config
 
 
 def add_source_arguments(p: argparse.ArgumentParser) -> None:

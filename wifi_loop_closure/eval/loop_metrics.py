@@ -23,8 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from wifi_loop_closure.core.params import default_of
+from wifi_loop_closure.core.params import DetectionParams, VerificationParams
 from wifi_loop_closure.core.types import Keyframe, LoopClosure
+from wifi_loop_closure.eval.params import EvaluationParams
 
 
 @dataclass
@@ -86,8 +87,8 @@ def relative_pose_errors(
 def revisit_pairs(
     gt_xy: np.ndarray,
     travelled_m: np.ndarray,
-    radius_m: float = default_of("evaluation.revisit_radius_m"),
-    min_accumulated_distance_m: float = default_of("detection.min_accumulated_distance_m"),
+    radius_m: float = EvaluationParams.revisit_radius_m,
+    min_accumulated_distance_m: float = DetectionParams.min_accumulated_distance_m,
 ) -> np.ndarray:
     """(K, 2) keyframe row pairs (earlier, later), in travel order, within `radius_m` of each
     other (ground truth) and at least `min_accumulated_distance_m` of travel apart: the
@@ -109,8 +110,8 @@ def revisit_pairs(
 def revisit_keyframes(
     gt_xy: np.ndarray,
     travelled_m: np.ndarray,
-    radius_m: float = default_of("evaluation.revisit_radius_m"),
-    min_accumulated_distance_m: float = default_of("detection.min_accumulated_distance_m"),
+    radius_m: float = EvaluationParams.revisit_radius_m,
+    min_accumulated_distance_m: float = DetectionParams.min_accumulated_distance_m,
 ) -> np.ndarray:
     """Bool per keyframe (in travel order): within `radius_m` of an earlier keyframe that is
     at least `min_accumulated_distance_m` of travel behind. NaN positions are never revisits."""
@@ -127,11 +128,11 @@ def evaluate_loop_closures(
     to_ids: np.ndarray,
     relative_poses: np.ndarray,
     *,
-    window_size: int = default_of("verification.window_size"),
-    max_position_error_m: float = default_of("evaluation.max_position_error_m"),
-    max_yaw_error_deg: float = default_of("evaluation.max_yaw_error_deg"),
-    revisit_radius_m: float = default_of("evaluation.revisit_radius_m"),
-    min_accumulated_distance_m: float = default_of("detection.min_accumulated_distance_m"),
+    window_size: int = VerificationParams.window_size,
+    max_position_error_m: float = EvaluationParams.max_position_error_m,
+    max_yaw_error_deg: float = EvaluationParams.max_yaw_error_deg,
+    revisit_radius_m: float = EvaluationParams.revisit_radius_m,
+    min_accumulated_distance_m: float = DetectionParams.min_accumulated_distance_m,
 ) -> LoopEvaluation:
     """Score closures (from_ids, to_ids, relative_poses (M, 3): dx, dy, dyaw) against
     ground-truth keyframe poses (N, 3; NaN rows where unknown), keyframes in travel order."""

@@ -29,8 +29,8 @@ from wifi_loop_closure.core.messages import (
     loop_closure_from_msg,
     odometry_sample_from_msg,
 )
-from wifi_loop_closure.core.params import BACKEND
 from wifi_loop_closure.core.types import Pose2
+from wifi_loop_closure.nodes.params import BACKEND
 from wifi_loop_closure_msgs.msg import Keyframe as KeyframeMsg
 from wifi_loop_closure_msgs.msg import LoopClosure as LoopClosureMsg
 

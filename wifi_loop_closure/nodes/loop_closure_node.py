@@ -24,10 +24,10 @@ from visualization_msgs.msg import MarkerArray
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.core.messages import fingerprint_event_from_msg, odometry_sample_from_msg
-from wifi_loop_closure.core.params import LOOP
 from wifi_loop_closure.core.sequence import SequenceGaps
 from wifi_loop_closure.core.stamps import NEW_SESSION, StampGuard
 from wifi_loop_closure.core.types import Keyframe, LoopClosure
+from wifi_loop_closure.nodes.params import LOOP
 from wifi_loop_closure_msgs.msg import Keyframe as KeyframeMsg
 from wifi_loop_closure_msgs.msg import LoopClosure as LoopClosureMsg
 from wifi_loop_closure_msgs.msg import WifiFingerprint

@@ -36,9 +36,9 @@ from wifi_loop_closure.core.detector import LoopClosureDetector
 from wifi_loop_closure.core.keyframer import Keyframer
 from wifi_loop_closure.core.map_builder import build_map
 from wifi_loop_closure.core.map_store import MapError, WifiMap, load_map, save_map
-from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.planar import covariance6_from_3
 from wifi_loop_closure.core.types import Keyframe, LoopClosure
+from wifi_loop_closure.params import Config
 
 from . import qos
 from .conversions import ROS

@@ -1,9 +1,10 @@
-"""Declare a node's parameters from the one schema (core/params.py) and build its Config.
+"""Declare a node's parameters from the one registry (wifi_loop_closure/params.py) and
+build its Config.
 
 Every parameter gets its description, its range (FloatingPointRange / IntegerRange) or its
 choices (in additional_constraints), and read_only=True: the core objects read their values
 once, at construction, so a later `ros2 param set` would silently change nothing; ROS refuses
-it instead. Values are then validated by the schema (`core.params.validate`), so an invalid
+it instead. Values are then validated by the schema (`Param.validate`), so an invalid
 value stops the node with a message that names the parameter.
 
 Two rclpy quirks are smoothed over:
@@ -27,8 +28,8 @@ from rclpy.exceptions import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from wifi_loop_closure.core import params as schema_mod
-from wifi_loop_closure.core.params import Config, Param, ParameterError
+from wifi_loop_closure import params as schema_mod
+from wifi_loop_closure.params import Config, Param, ParameterError
 
 _INT64_MAX = 2**63 - 1
 

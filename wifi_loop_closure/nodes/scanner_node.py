@@ -28,7 +28,7 @@ from rclpy.node import Node
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.core.messages import ns_from_stamp
-from wifi_loop_closure.core.params import SCANNER
+from wifi_loop_closure.nodes.params import SCANNER
 from wifi_loop_closure.scanner.backends import make_scanner
 from wifi_loop_closure.scanner.bounds import split_by_bounds
 from wifi_loop_closure.scanner.result import ScanResult

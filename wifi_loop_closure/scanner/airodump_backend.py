@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from wifi_loop_closure.scanner.airodump_csv import NO_AP_SECTION, parse_airodump_csv
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.result import AIRODUMP, ScanResult
-from wifi_loop_closure.scanner.settings import ScannerSettings
 from wifi_loop_closure.scanner.supervision import (
     Backoff,
     Health,
@@ -41,7 +41,7 @@ class AirodumpScanner:
     source = AIRODUMP
 
     def __init__(
-        self, settings: ScannerSettings, *, max_age_s: float | None, log: LogFn | None = None
+        self, settings: ScannerParams, *, max_age_s: float | None, log: LogFn | None = None
     ):
         settings.check()
         self.settings = settings

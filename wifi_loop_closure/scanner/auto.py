@@ -16,7 +16,7 @@ import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from wifi_loop_closure.scanner.settings import ScannerSettings
+from wifi_loop_closure.scanner.params import ScannerParams
 
 # /sys/class/net/<if>/type of a monitor-mode interface: ARPHRD_IEEE80211_RADIOTAP.
 ARPHRD_IEEE80211_RADIOTAP = 803
@@ -69,11 +69,11 @@ class Machine:
 
 @dataclass(frozen=True)
 class Choice:
-    settings: ScannerSettings  # backend (and maybe interface) filled in
+    settings: ScannerParams  # backend (and maybe interface) filled in
     reason: str
 
 
-def choose(settings: ScannerSettings, machine: Machine | None = None) -> Choice:
+def choose(settings: ScannerParams, machine: Machine | None = None) -> Choice:
     """The back end (and interface) `auto` stands for on `machine`, with the reason."""
     m = machine or Machine()
     ifaces = m.interfaces()

@@ -1,4 +1,4 @@
-"""Which back end `scanner.backend` names, built from the scanner settings."""
+"""Which back end `scanner.backend` names, built from the scanner's parameters (ScannerParams)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from wifi_loop_closure.scanner.auto import Machine, choose
 from wifi_loop_closure.scanner.iw_backend import IwScanner
 from wifi_loop_closure.scanner.iwlist_backend import IwlistScanner
 from wifi_loop_closure.scanner.nmcli_backend import NmcliScanner
-from wifi_loop_closure.scanner.settings import ScannerSettings
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.supervision import LogFn, ScanSource
 
 BACKENDS = {
@@ -24,11 +24,12 @@ BACKENDS = {
 def make_scanner(
     config: Mapping[str, Any], log: LogFn | None = None, machine: Machine | None = None
 ) -> ScanSource:
-    """The back end `config` (core.params.Config) selects, built from its scanner.* values;
+    """The back end `config` (wifi_loop_closure.params.Config) selects, built from its
+    scanner.* values;
     for `auto`, the one `machine` (default: this one) supports, with the choice logged."""
     from wifi_loop_closure.core.params import ParameterError
 
-    settings = ScannerSettings.from_config(config)
+    settings = ScannerParams.from_config(config)
     try:
         settings.check()
     except ValueError as exc:

@@ -14,8 +14,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.result import ScanResult
-from wifi_loop_closure.scanner.settings import ScannerSettings
 from wifi_loop_closure.scanner.supervision import (
     Backoff,
     Health,
@@ -59,7 +59,7 @@ class CommandScanner:
 
     def __init__(
         self,
-        settings: ScannerSettings,
+        settings: ScannerParams,
         executable: str,
         *,
         max_age_s: float | None,

@@ -17,8 +17,8 @@ from wifi_loop_closure.scanner.command_backend import (
     RetryNow,
 )
 from wifi_loop_closure.scanner.iw_scan import parse_iw_scan
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.result import IW, ScanResult
-from wifi_loop_closure.scanner.settings import ScannerSettings
 from wifi_loop_closure.scanner.supervision import tail
 
 
@@ -29,7 +29,7 @@ class IwScanner(CommandScanner):
     name = "iw scanner"
     install_hint = "install iw or set scanner.iw_executable"
 
-    def __init__(self, settings: ScannerSettings, **kwargs):
+    def __init__(self, settings: ScannerParams, **kwargs):
         super().__init__(settings, settings.iw_executable, **kwargs)
         self.use_dump = settings.iw_use_dump  # turns True on the dump fallback
 

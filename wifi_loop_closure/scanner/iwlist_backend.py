@@ -11,8 +11,8 @@ import subprocess
 
 from wifi_loop_closure.scanner.command_backend import CommandScanner, Failure, NextPeriod, Outcome
 from wifi_loop_closure.scanner.iwlist_scan import parse_iwlist_scan
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.result import IWLIST, ScanResult
-from wifi_loop_closure.scanner.settings import ScannerSettings
 from wifi_loop_closure.scanner.supervision import tail
 
 
@@ -21,7 +21,7 @@ class IwlistScanner(CommandScanner):
     name = "iwlist scanner"
     install_hint = "install wireless-tools (iwlist) or set scanner.iwlist_executable"
 
-    def __init__(self, settings: ScannerSettings, **kwargs):
+    def __init__(self, settings: ScannerParams, **kwargs):
         super().__init__(settings, settings.iwlist_executable, **kwargs)
 
     def command(self) -> list[str]:

@@ -23,8 +23,8 @@ from wifi_loop_closure.scanner.command_backend import (
     RetryNow,
 )
 from wifi_loop_closure.scanner.nmcli_scan import FIELDS, parse_nmcli
+from wifi_loop_closure.scanner.params import ScannerParams
 from wifi_loop_closure.scanner.result import NMCLI, ScanResult
-from wifi_loop_closure.scanner.settings import ScannerSettings
 from wifi_loop_closure.scanner.supervision import tail
 
 # NetworkManager's own scan interval is about 10 s at best: a shorter period re-reads a list.
@@ -36,7 +36,7 @@ class NmcliScanner(CommandScanner):
     name = "nmcli scanner"
     install_hint = "install NetworkManager (nmcli) or set scanner.nmcli_executable"
 
-    def __init__(self, settings: ScannerSettings, **kwargs):
+    def __init__(self, settings: ScannerParams, **kwargs):
         super().__init__(settings, settings.nmcli_executable, **kwargs)
         self.rescan = "yes"
         if self.period_s < NM_SCAN_PERIOD_S:
