@@ -7,16 +7,28 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import signal
 import subprocess
+import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import IO
 
 import rclpy
+from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
+from std_msgs.msg import String
 from timing import scaled
+
+from wifi_loop_closure import topics
+from wifi_loop_closure.nodes.qos import FINGERPRINT_DEPTH, ODOM_DEPTH, input_qos, latched_qos
 
 _HELD: dict[int, tuple[int, int]] = {}  # offset -> (domain, fd of its lock)
 
@@ -95,3 +107,82 @@ def stop(proc: subprocess.Popen, timeout_s: float = 20.0) -> str | None:
         proc.kill()
         out, _ = proc.communicate()
     return out
+
+
+def start_node(
+    executable: str,
+    domain: int,
+    *ros_args: str,
+    params: Mapping[str, object] | None = None,
+    env: Mapping[str, str] | None = None,
+    log: IO[str] | None = None,
+    before_ros_args: tuple[str, ...] = (),
+) -> subprocess.Popen:
+    """`python -m wifi_loop_closure.nodes.<executable> <before_ros_args> --ros-args <ros_args>
+    -p k:=v ...` on its own domain. The -p come last because a -p before --params-file is
+    overridden by the file. Output (unbuffered) goes to `log`, else to a text pipe that `stop`
+    returns."""
+    cmd = [sys.executable, "-m", f"wifi_loop_closure.nodes.{executable}", *before_ros_args]
+    cmd += ["--ros-args", *ros_args]
+    for name, value in (params or {}).items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        cmd += ["-p", f"{name}:={text}"]
+    full_env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", **(env or {}))
+    return subprocess.Popen(
+        cmd,
+        env=full_env,
+        stdout=log if log is not None else subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+@dataclass
+class Probe:
+    """The test's own node on the domain of the node under test, and its executor."""
+
+    node: Node
+    ex: SingleThreadedExecutor
+
+    def collect(self, msg_type: type, topic: str, qos: QoSProfile | int) -> list:
+        """Every message on `topic`, in arrival order."""
+        got: list = []
+        self.node.create_subscription(msg_type, topic, got.append, qos)
+        return got
+
+    def status(self, topic: str) -> dict:
+        """The newest JSON status (std_msgs/String, latched) on `topic`, kept up to date."""
+        latest: dict = {}
+        self.node.create_subscription(
+            String, topic, lambda m: latest.update(json.loads(m.data)), latched_qos()
+        )
+        return latest
+
+    def spin_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        return spin_until(self.ex, done, timeout_s)
+
+    def spin_for(self, seconds: float) -> None:
+        spin_for(self.ex, seconds)
+
+
+@contextlib.contextmanager
+def probe(domain: int, name: str) -> Iterator[Probe]:
+    """A private context on `domain` with one node `name`, torn down at the end."""
+    with ros_context(domain) as ctx:
+        node = rclpy.create_node(name, context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        try:
+            yield Probe(node, ex)
+        finally:
+            node.destroy_node()
+            ex.shutdown()
+
+
+def loop_closure_inputs(t: Probe, odom_topic: str = topics.ODOM) -> tuple[Publisher, Publisher]:
+    """Publishers of the loop-closure node's inputs (odometry, fingerprints), with its QoS."""
+    from wifi_loop_closure_msgs.msg import WifiFingerprint  # built by colcon; tests skip without
+
+    odom = t.node.create_publisher(Odometry, odom_topic, input_qos(ODOM_DEPTH))
+    fp = t.node.create_publisher(WifiFingerprint, topics.FINGERPRINT, input_qos(FINGERPRINT_DEPTH))
+    return odom, fp

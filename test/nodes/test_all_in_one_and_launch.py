@@ -5,7 +5,6 @@ where it imports)."""
 import ast
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +17,7 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 import rclpy
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from node_testutil import domain_id, ros_context, spin_for, spin_until, stop
+from node_testutil import domain_id, ros_context, spin_for, spin_until, start_node, stop
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 from timing import scaled
@@ -210,22 +209,8 @@ def test_launch_rviz_opens_the_installed_config_in_the_namespace(monkeypatch):
 @pytest.mark.timing
 def test_all_in_one_runs_both_nodes_and_shuts_down_cleanly():
     dom = domain_id(50)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.wifi_slam",
-            "--ros-args",
-            "-r",
-            "/odom:=/robot/odom",
-            "-p",
-            "ros.status_period_s:=0.2",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "wifi_slam", dom, "-r", "/odom:=/robot/odom", params={"ros.status_period_s": 0.2}
     )
     statuses: dict = {}
     paths: list = []

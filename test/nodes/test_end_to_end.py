@@ -16,7 +16,7 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 import rclpy
 from nav_msgs.msg import Odometry, Path
-from node_testutil import domain_id, ros_context, spin_until, stop
+from node_testutil import domain_id, ros_context, spin_until, start_node, stop
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Empty, Float64MultiArray, String
 from timing import scaled
@@ -77,21 +77,8 @@ def _path_error(path, ref) -> np.ndarray:
 
 
 def _start(module, dom, params, log):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            module,
-            "--ros-args",
-            "--params-file",
-            str(params),
-            "-p",
-            "use_sim_time:=true",
-        ],
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
+    return start_node(
+        module, dom, "--params-file", str(params), params={"use_sim_time": True}, log=log
     )
 
 
@@ -109,8 +96,8 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
     dom = domain_id(40)
     logs = {name: open(tmp_path / f"{name}.log", "w+") for name in ("loop", "backend")}
     procs = {
-        "loop": _start("wifi_loop_closure.nodes.loop_closure_node", dom, params, logs["loop"]),
-        "backend": _start("wifi_loop_closure.nodes.backend_node", dom, params, logs["backend"]),
+        "loop": _start("loop_closure_node", dom, params, logs["loop"]),
+        "backend": _start("backend_node", dom, params, logs["backend"]),
     }
     got = {"closures": [], "lio": [], "path": None, "odom": 0, "loop": {}, "backend": {}}
     replay = None

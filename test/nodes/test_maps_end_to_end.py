@@ -19,7 +19,7 @@ pytest.importorskip("std_srvs.srv")
 import rclpy
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Path
-from node_testutil import domain_id, ros_context, spin_until, stop
+from node_testutil import domain_id, ros_context, spin_until, start_node, stop
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Empty, String
 from std_srvs.srv import Trigger
@@ -68,21 +68,8 @@ def world(tmp_path_factory):
 
 
 def _start(module, dom, params, log):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            module,
-            "--ros-args",
-            "--params-file",
-            str(params),
-            "-p",
-            "use_sim_time:=true",
-        ],
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
+    return start_node(
+        module, dom, "--params-file", str(params), params={"use_sim_time": True}, log=log
     )
 
 
@@ -112,8 +99,8 @@ def test_relocalise_live_in_a_saved_map(world, tmp_path):
     dom = domain_id(46)
     logs = {n: open(tmp_path / f"{n}.log", "w+") for n in ("loop", "backend")}
     procs = {
-        "loop": _start("wifi_loop_closure.nodes.loop_closure_node", dom, params, logs["loop"]),
-        "backend": _start("wifi_loop_closure.nodes.backend_node", dom, params, logs["backend"]),
+        "loop": _start("loop_closure_node", dom, params, logs["loop"]),
+        "backend": _start("backend_node", dom, params, logs["backend"]),
     }
     got = {"reloc": [], "path": None, "loop": {}}
     replay = None

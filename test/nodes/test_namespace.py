@@ -4,8 +4,6 @@ three nodes lies under /tiago, except the ROS-wide ones (rclpy's /rosout and /pa
 fingerprints reach the loop-closure node, whose keyframes reach the backend, all over DDS."""
 
 import json
-import os
-import subprocess
 import sys
 
 import pytest
@@ -14,7 +12,7 @@ pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 import rclpy
-from node_testutil import domain_id, ros_context, spin_until, stop
+from node_testutil import domain_id, ros_context, spin_until, start_node, stop
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
 
@@ -54,31 +52,20 @@ def _names(node, name, ns):
 def test_every_topic_and_service_moves_under_the_namespace(tmp_path):
     exe, plan = _fake_iw(tmp_path)
     dom = domain_id(95)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), FAKE_TOOL_PLAN=str(plan), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.wifi_slam",
-            "--scanner",
-            "--ros-args",
-            "-r",
-            f"__ns:={NS}",
-            "-p",
-            "ros.publish_lio_sam:=true",
-            "-p",
-            "ros.status_period_s:=0.2",
-            "-p",
-            f"scanner.iw_executable:={exe}",
-            "-p",
-            "scanner.interface:=wlan9",
-            "-p",
-            "scanner.period_s:=0.3",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "wifi_slam",
+        dom,
+        "-r",
+        f"__ns:={NS}",
+        params={
+            "ros.publish_lio_sam": True,
+            "ros.status_period_s": 0.2,
+            "scanner.iw_executable": exe,
+            "scanner.interface": "wlan9",
+            "scanner.period_s": 0.3,
+        },
+        env={"FAKE_TOOL_PLAN": str(plan)},
+        before_ros_args=("--scanner",),
     )
     status: dict = {}
     try:

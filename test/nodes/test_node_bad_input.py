@@ -1,31 +1,24 @@
 """Bad input to the loop-closure node (a separate process): counted, logged once per kind,
 and the node keeps running and keyframing."""
 
-import json
 import math
-import os
 import signal
-import subprocess
-import sys
 
 import pytest
 
 pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
-from node_testutil import domain_id, ros_context, spin_for, spin_until, stop
-from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import String
+from node_testutil import domain_id, loop_closure_inputs, probe, start_node, stop
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.core.messages import ns_from_stamp
 from wifi_loop_closure.core.types import AccessPointReading, Pose2
 from wifi_loop_closure.nodes import conversions as conv
 from wifi_loop_closure.nodes import qos
-from wifi_loop_closure_msgs.msg import Keyframe, WifiFingerprint
+from wifi_loop_closure_msgs.msg import Keyframe
 
 GOOD = [AccessPointReading(f"aa:bb:cc:dd:ee:{i:02x}", -45.0 - 5 * i) for i in range(4)]
 
@@ -45,48 +38,23 @@ def _odom(stamp, x, yaw=0.0):
 @pytest.mark.timing
 def test_bad_input_is_counted_logged_once_and_survived():
     dom = domain_id(20)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.loop_closure_node",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-            "-p",
-            "ros.publish_lio_sam:=true",
-            "-p",
-            "keyframes.max_wait_s:=0.5",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "loop_closure_node",
+        dom,
+        params={
+            "ros.status_period_s": 0.2,
+            "ros.publish_lio_sam": True,
+            "keyframes.max_wait_s": 0.5,
+        },
     )
-    status: dict = {}
-    keyframes: list = []
     diag_levels: list = []
     diag_messages: list = []
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("bad_input_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            odom = node.create_publisher(Odometry, topics.ODOM, qos.input_qos(qos.ODOM_DEPTH))
-            fp = node.create_publisher(
-                WifiFingerprint, topics.FINGERPRINT, qos.input_qos(qos.FINGERPRINT_DEPTH)
-            )
-            node.create_subscription(
-                String,
-                topics.LOOP_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            node.create_subscription(
-                Keyframe, topics.KEYFRAMES, keyframes.append, qos.history_qos()
-            )
-            node.create_subscription(
+        with probe(dom, "bad_input_tester") as pr:
+            odom, fp = loop_closure_inputs(pr)
+            status = pr.status(topics.LOOP_STATUS)
+            keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
+            pr.node.create_subscription(
                 DiagnosticArray,
                 topics.DIAGNOSTICS,
                 lambda m: [
@@ -100,8 +68,7 @@ def test_bad_input_is_counted_logged_once_and_survived():
             def kfr():
                 return status.get("counters", {}).get("keyframer", {})
 
-            assert spin_until(
-                ex,
+            assert pr.spin_until(
                 lambda: (
                     odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
                 ),
@@ -110,15 +77,14 @@ def test_bad_input_is_counted_logged_once_and_survived():
             # A: fingerprints with no odometry at all
             fp.publish(_fp(100.0, GOOD))
             fp.publish(_fp(103.0, GOOD))  # both wait max_wait_s of the node's clock, then go
-            assert spin_until(
-                ex,
+            assert pr.spin_until(
                 lambda: kfr().get("fingerprints_in") == 2 and kfr().get("skip_wait_expired") == 2,
                 15,
             ), kfr()
             # B: good odometry 110..130 s
             for k in range(201):
                 odom.publish(_odom(110.0 + 0.1 * k, 0.5 * 0.1 * k))
-            assert spin_until(ex, lambda: kfr().get("odom_in") == 201, 15), kfr()
+            assert pr.spin_until(lambda: kfr().get("odom_in") == 201, 15), kfr()
             # C: odometry back in time, NaN position, NaN orientation, then good again
             odom.publish(_odom(115.0, 2.5))
             odom.publish(_odom(130.5, math.nan))
@@ -134,8 +100,7 @@ def test_bad_input_is_counted_logged_once_and_survived():
             fp.publish(_fp(113.0, GOOD + [AccessPointReading("AA:BB:CC:DD:EE:00", -70.0)]))
             for t in (114.0, 115.0, 116.0):
                 fp.publish(_fp(t, GOOD))
-            assert spin_until(
-                ex,
+            assert pr.spin_until(
                 lambda: (
                     kfr().get("scans_in") == 10
                     and kfr().get("odom_in") == 202
@@ -144,16 +109,13 @@ def test_bad_input_is_counted_logged_once_and_survived():
                 20,
             ), kfr()
             assert proc.poll() is None, "the node died"
-            spin_until(
-                ex,
+            pr.spin_until(
                 lambda: (
                     DiagnosticStatus.WARN in diag_levels
                     and any("readings dropped" in m for m in diag_messages)
                 ),
                 5,
             )
-            node.destroy_node()
-            ex.shutdown()
         c = kfr()
         assert c["scan_empty"] == 2
         assert c["bad_rssi"] == 1
@@ -186,37 +148,12 @@ def test_a_burst_that_overflows_the_queue_is_counted():
     """A burst the callback cannot follow: what the queues overwrote is counted from the
     publisher's sequence numbers, so received + lost = sent."""
     dom = domain_id(21)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.loop_closure_node",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    status: dict = {}
+    proc = start_node("loop_closure_node", dom, params={"ros.status_period_s": 0.2})
     burst = 3000
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("burst_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            fp = node.create_publisher(
-                WifiFingerprint, topics.FINGERPRINT, qos.input_qos(qos.FINGERPRINT_DEPTH)
-            )
-            node.create_subscription(
-                String,
-                topics.LOOP_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
+        with probe(dom, "burst_tester") as pr:
+            _odom_pub, fp = loop_closure_inputs(pr)
+            status = pr.status(topics.LOOP_STATUS)
 
             def seen():
                 c = status.get("counters", {})
@@ -225,12 +162,12 @@ def test_a_burst_that_overflows_the_queue_is_counted():
                     c.get("node", {}).get("fingerprints_lost_before_callback", 0),
                 )
 
-            assert spin_until(ex, lambda: fp.get_subscription_count() > 0 and status, 30), (
+            assert pr.spin_until(lambda: fp.get_subscription_count() > 0 and status, 30), (
                 "loop_closure_node did not come up"
             )
             msg = _fp(100.0, GOOD)
             fp.publish(msg)  # the node knows the stream before the burst
-            assert spin_until(ex, lambda: seen()[0] == 1, 15), seen()
+            assert pr.spin_until(lambda: seen()[0] == 1, 15), seen()
             # The node stands still during the burst (as a callback busy for seconds would),
             # so the queues must overflow whatever the machine's load.
             proc.send_signal(signal.SIGSTOP)
@@ -241,13 +178,11 @@ def test_a_burst_that_overflows_the_queue_is_counted():
                 proc.send_signal(signal.SIGCONT)
             # A gap shows when a later message arrives: a few paced ones after the burst.
             for _ in range(5):
-                spin_for(ex, 0.2)
+                pr.spin_for(0.2)
                 fp.publish(msg)
             sent = 1 + burst + 5
-            assert spin_until(ex, lambda: sum(seen()) >= sent, 30), seen()
-            spin_for(ex, 1.0)  # a chance for anything more (nothing should come)
-            node.destroy_node()
-            ex.shutdown()
+            assert pr.spin_until(lambda: sum(seen()) >= sent, 30), seen()
+            pr.spin_for(1.0)  # a chance for anything more (nothing should come)
         received, lost = seen()
         assert received + lost == sent, (received, lost)
         assert lost > 0, "the burst did not overflow the queue; the test proves nothing"

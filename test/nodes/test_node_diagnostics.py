@@ -8,8 +8,6 @@ diagnostic_updater path is checked with a stand-in module at the end (the real m
 on PyPI: that its Updater publishes what the tasks return is not checked here)."""
 
 import json
-import os
-import subprocess
 import sys
 import time
 import types
@@ -22,7 +20,7 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
-from node_testutil import domain_id, ros_context, spin_for, spin_until, stop
+from node_testutil import domain_id, ros_context, spin_for, spin_until, start_node, stop
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
@@ -107,26 +105,15 @@ class Watcher:
 @pytest.mark.timing
 def test_silent_inputs_are_warn_or_error_and_ok_again_when_back():
     dom = domain_id(90)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.wifi_slam",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-            "-p",
-            "ros.odom_timeout_s:=0.5",
-            "-p",
-            "ros.expected_scan_period_s:=0.5",
-            "-p",
-            "ros.fingerprint_timeout_periods:=2.0",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "wifi_slam",
+        dom,
+        params={
+            "ros.status_period_s": 0.2,
+            "ros.odom_timeout_s": 0.5,
+            "ros.expected_scan_period_s": 0.5,
+            "ros.fingerprint_timeout_periods": 2.0,
+        },
     )
     try:
         with ros_context(dom) as ctx:

@@ -3,7 +3,6 @@ fixture's access points on /wifi/fingerprint, and it rides out a tool failure.""
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -12,11 +11,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
-import rclpy
-from node_testutil import domain_id, ros_context, spin_until, stop
-from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import String
-from timing import scaled
+from node_testutil import domain_id, probe, ros_context, start_node, stop
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.nodes import qos
@@ -42,67 +37,35 @@ def test_scanner_node_publishes_fixture_scans_and_survives_a_failure(tmp_path):
         )
     )
     exe = tmp_path / "iw"
-    exe.write_text(
-        f"#!{sys.executable} -S\nimport runpy, sys\nsys.argv[0] = {str(FAKE)!r}\n"
-        f"runpy.run_path({str(FAKE)!r}, run_name='__main__')\n"
-    )
-    exe.chmod(0o755)
+    write_fake_tool(exe)
     dom = domain_id(60)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), FAKE_TOOL_PLAN=str(plan), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.scanner_node",
-            "--ros-args",
-            "-p",
-            f"scanner.iw_executable:={exe}",
-            "-p",
-            "scanner.interface:=wlan9",
-            "-p",
-            "scanner.period_s:=0.2",
-            "-p",
-            "scanner.backoff_min_s:=0.1",
-            "-p",
-            "scanner.frame_id:=antenna",
-            "-p",
-            "ros.status_period_s:=0.2",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "scanner_node",
+        dom,
+        params={
+            "scanner.iw_executable": exe,
+            "scanner.interface": "wlan9",
+            "scanner.period_s": 0.2,
+            "scanner.backoff_min_s": 0.1,
+            "scanner.frame_id": "antenna",
+            "ros.status_period_s": 0.2,
+        },
+        env={"FAKE_TOOL_PLAN": str(plan)},
     )
-    fps: list = []
-    status: dict = {}
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("scanner_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            node.create_subscription(
-                WifiFingerprint,
-                topics.FINGERPRINT,
-                fps.append,
-                qos.input_qos(qos.FINGERPRINT_DEPTH),
+        with probe(dom, "scanner_tester") as pr:
+            fps = pr.collect(
+                WifiFingerprint, topics.FINGERPRINT, qos.input_qos(qos.FINGERPRINT_DEPTH)
             )
-            node.create_subscription(
-                String,
-                topics.SCANNER_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            assert spin_until(ex, lambda: len(fps) >= 2, scaled(40)), status
-            assert spin_until(
-                ex,
+            status = pr.status(topics.SCANNER_STATUS)
+            assert pr.spin_until(lambda: len(fps) >= 2, 60), status
+            assert pr.spin_until(
                 lambda: (
                     status.get("counters", {}).get("tool", {}).get("failure_no_interface", 0) >= 1
                 ),
-                scaled(10),
+                30,
             ), status
             assert proc.poll() is None
-            node.destroy_node()
-            ex.shutdown()
     finally:
         out = stop(proc)
     assert proc.returncode == 0, out
@@ -123,64 +86,40 @@ def fake_tool(tmp_path, name, plan):
     plan_path = tmp_path / f"{name}.plan.json"
     plan_path.write_text(json.dumps(plan))
     exe = tmp_path / name
+    write_fake_tool(exe)
+    return exe, plan_path
+
+
+def write_fake_tool(exe: Path) -> None:
+    """An executable `exe` that runs the fake tool (which follows FAKE_TOOL_PLAN)."""
     exe.write_text(
         f"#!{sys.executable} -S\nimport runpy, sys\nsys.argv[0] = {str(FAKE)!r}\n"
         f"runpy.run_path({str(FAKE)!r}, run_name='__main__')\n"
     )
     exe.chmod(0o755)
-    return exe, plan_path
 
 
 def run_node(tmp_path, plan_path, params, until, offset):
     """Start the scanner node with `params`; collect fingerprints and the last status until
     `until(fps, status)`; stop it. Returns (fps, status, output)."""
     dom = domain_id(offset)
-    env = dict(
-        os.environ, ROS_DOMAIN_ID=str(dom), FAKE_TOOL_PLAN=str(plan_path), PYTHONUNBUFFERED="1"
-    )
     # a frame id of our own: another suite that happens to use the same domain id publishes
     # fingerprints too, and those are not ours to check
     frame = f"scanner_test_{offset}_{os.getpid()}"
-    params = {"scanner.frame_id": frame, **params}
-    args = [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.scanner_node",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-            *args,
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    params = {"ros.status_period_s": 0.2, "scanner.frame_id": frame, **params}
+    proc = start_node("scanner_node", dom, params=params, env={"FAKE_TOOL_PLAN": str(plan_path)})
     fps: list = []
-    status: dict = {}
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("scanner_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            node.create_subscription(
+        with probe(dom, "scanner_tester") as pr:
+            pr.node.create_subscription(
                 WifiFingerprint,
                 topics.FINGERPRINT,
                 lambda m: fps.append(m) if m.header.frame_id == frame else None,
                 qos.input_qos(qos.FINGERPRINT_DEPTH),
             )
-            node.create_subscription(
-                String,
-                topics.SCANNER_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            assert spin_until(ex, lambda: until(fps, status), scaled(40)), status
+            status = pr.status(topics.SCANNER_STATUS)
+            assert pr.spin_until(lambda: until(fps, status), 60), status
             assert proc.poll() is None
-            node.destroy_node()
-            ex.shutdown()
     finally:
         out = stop(proc)
     assert proc.returncode == 0, out
@@ -324,54 +263,34 @@ def test_diagnostics_error_with_the_tool_missing_and_ok_once_it_scans(tmp_path):
     plan = tmp_path / "iw.plan.json"
     plan.write_text(json.dumps([{"stdout": "iw_new.txt"}]))
     dom = domain_id(66)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), FAKE_TOOL_PLAN=str(plan), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.scanner_node",
-            "--ros-args",
-            "-p",
-            f"scanner.iw_executable:={missing}",
-            "-p",
-            "scanner.period_s:=0.2",
-            "-p",
-            "scanner.backoff_min_s:=0.1",
-            "-p",
-            "scanner.backoff_max_s:=0.2",
-            "-p",
-            "ros.status_period_s:=0.2",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "scanner_node",
+        dom,
+        params={
+            "scanner.iw_executable": missing,
+            "scanner.period_s": 0.2,
+            "scanner.backoff_min_s": 0.1,
+            "scanner.backoff_max_s": 0.2,
+            "ros.status_period_s": 0.2,
+        },
+        env={"FAKE_TOOL_PLAN": str(plan)},
     )
     diag: dict = {}
-    status: dict = {}
     name = "wifi_loop_closure: scanner: scanner tool"
 
     def level():
         return status.get("conditions", {}).get("scanner tool", {}).get("level")
 
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("scanner_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            node.create_subscription(
+        with probe(dom, "scanner_tester") as pr:
+            pr.node.create_subscription(
                 DiagnosticArray,
                 topics.DIAGNOSTICS,
                 lambda a: diag.update({s.name: s for s in a.status}),
                 50,
             )
-            node.create_subscription(
-                String,
-                topics.SCANNER_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            assert spin_until(ex, lambda: level() == "ERROR" and name in diag, scaled(30)), (
+            status = pr.status(topics.SCANNER_STATUS)
+            assert pr.spin_until(lambda: level() == "ERROR" and name in diag, 90), (
                 status,
                 list(diag),
             )
@@ -379,20 +298,13 @@ def test_diagnostics_error_with_the_tool_missing_and_ok_once_it_scans(tmp_path):
             assert status["level"] == "ERROR"
             # iw gets installed: scans come, OK again
             exe = tmp_path / "iw-installed"
-            exe.write_text(
-                f"#!{sys.executable} -S\nimport runpy, sys\n"
-                f"sys.argv[0] = {str(FAKE)!r}\n"
-                f"runpy.run_path({str(FAKE)!r}, run_name='__main__')\n"
-            )
-            exe.chmod(0o755)
+            write_fake_tool(exe)
             missing.parent.mkdir()
             exe.rename(missing)
-            assert spin_until(
-                ex, lambda: level() == "OK" and diag[name].level == DiagnosticStatus.OK, scaled(30)
+            assert pr.spin_until(
+                lambda: level() == "OK" and diag[name].level == DiagnosticStatus.OK, 90
             ), (status, diag[name])
             assert proc.poll() is None
-            node.destroy_node()
-            ex.shutdown()
     finally:
         out = stop(proc)
     assert proc.returncode == 0, out

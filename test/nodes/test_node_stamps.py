@@ -2,10 +2,6 @@
 odometry or on a fingerprint) is ignored and counted, and the keyframes are those of the
 clean stream; a stream that really jumps back (a replay that looped) starts a new session."""
 
-import json
-import os
-import subprocess
-import sys
 import time
 
 import pytest
@@ -13,11 +9,8 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
-import rclpy
 from nav_msgs.msg import Odometry
-from node_testutil import domain_id, ros_context, spin_until, stop
-from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import String
+from node_testutil import domain_id, loop_closure_inputs, probe, start_node, stop
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.core.keyframer import Keyframer
@@ -25,7 +18,7 @@ from wifi_loop_closure.core.messages import ns_from_stamp, stamp_seconds
 from wifi_loop_closure.core.types import AccessPointReading, OdometrySample, Pose2
 from wifi_loop_closure.nodes import conversions as conv
 from wifi_loop_closure.nodes import qos
-from wifi_loop_closure_msgs.msg import Keyframe, WifiFingerprint
+from wifi_loop_closure_msgs.msg import Keyframe
 
 GOOD = [AccessPointReading(f"aa:bb:cc:dd:ee:{i:02x}", -45.0 - 5 * i) for i in range(4)]
 
@@ -80,43 +73,13 @@ def test_one_far_stamp_each_way_on_each_stream_is_ignored_live():
     for n, (kind, offset, x) in enumerate(BAD.values()):
         stream.insert(len(clean) * (n + 1) // 5 + n, (kind, t0 + offset, x))
     dom = domain_id(30)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.loop_closure_node",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    status: dict = {}
-    keyframes: list = []
+    proc = start_node("loop_closure_node", dom, params={"ros.status_period_s": 0.2})
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("stamp_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            odom = node.create_publisher(Odometry, topics.ODOM, qos.input_qos(qos.ODOM_DEPTH))
-            fp = node.create_publisher(
-                WifiFingerprint, topics.FINGERPRINT, qos.input_qos(qos.FINGERPRINT_DEPTH)
-            )
-            node.create_subscription(
-                String,
-                topics.LOOP_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            node.create_subscription(
-                Keyframe, topics.KEYFRAMES, keyframes.append, qos.history_qos()
-            )
-            assert spin_until(
-                ex,
+        with probe(dom, "stamp_tester") as pr:
+            odom, fp = loop_closure_inputs(pr)
+            status = pr.status(topics.LOOP_STATUS)
+            keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
+            assert pr.spin_until(
                 lambda: (
                     odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
                 ),
@@ -132,14 +95,11 @@ def test_one_far_stamp_each_way_on_each_stream_is_ignored_live():
                 else:
                     fp.publish(conv.ROS.fingerprint(ns_from_stamp(t), GOOD, "test", "wifi"))
                 time.sleep(0.001)  # well inside the queue depths either way
-            assert spin_until(
-                ex,
+            assert pr.spin_until(
                 lambda: len(keyframes) >= len(want) and sum(counters("stamps").values()) == 4,
                 20,
             ), (len(keyframes), len(want), status.get("counters"))
-            spin_until(ex, lambda: False, 0.5)
-            node.destroy_node()
-            ex.shutdown()
+            pr.spin_for(0.5)  # nothing more may come
         assert [round(stamp_seconds(k.header.stamp), 6) for k in keyframes] == want
         assert counters("stamps") == {
             "odometry_stamp_ahead": 1,
@@ -162,45 +122,17 @@ def test_a_stream_that_jumps_back_for_good_starts_a_new_session_live():
     first, again = _clean(1000.0), _clean(1000.0)
     want = len(_expected_stamps(first))
     dom = domain_id(31)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.nodes.loop_closure_node",
-            "--ros-args",
-            "-p",
-            "ros.status_period_s:=0.2",
-            "-p",
-            "keyframes.max_stamp_jump_s:=10.0",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_node(
+        "loop_closure_node",
+        dom,
+        params={"ros.status_period_s": 0.2, "keyframes.max_stamp_jump_s": 10.0},
     )
-    status: dict = {}
-    keyframes: list = []
     try:
-        with ros_context(dom) as ctx:
-            node = rclpy.create_node("jump_tester", context=ctx)
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            odom = node.create_publisher(Odometry, topics.ODOM, qos.input_qos(qos.ODOM_DEPTH))
-            fp = node.create_publisher(
-                WifiFingerprint, topics.FINGERPRINT, qos.input_qos(qos.FINGERPRINT_DEPTH)
-            )
-            node.create_subscription(
-                String,
-                topics.LOOP_STATUS,
-                lambda m: status.update(json.loads(m.data)),
-                qos.latched_qos(),
-            )
-            node.create_subscription(
-                Keyframe, topics.KEYFRAMES, keyframes.append, qos.history_qos()
-            )
-            assert spin_until(
-                ex,
+        with probe(dom, "jump_tester") as pr:
+            odom, fp = loop_closure_inputs(pr)
+            status = pr.status(topics.LOOP_STATUS)
+            keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
+            assert pr.spin_until(
                 lambda: (
                     odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
                 ),
@@ -215,19 +147,17 @@ def test_a_stream_that_jumps_back_for_good_starts_a_new_session_live():
                     else:
                         fp.publish(conv.ROS.fingerprint(ns_from_stamp(t), GOOD, "test", "wifi"))
                     time.sleep(0.001)
-                assert spin_until(ex, lambda n=n: len(keyframes) >= (n + 1) * want, 20), (
+                assert pr.spin_until(lambda n=n: len(keyframes) >= (n + 1) * want, 20), (
                     len(keyframes),
                     want,
                     status.get("counters"),
                 )
-            assert spin_until(ex, lambda: len(keyframes) >= 2 * want, 20), (
+            assert pr.spin_until(lambda: len(keyframes) >= 2 * want, 20), (
                 len(keyframes),
                 want,
                 status.get("counters"),
             )
-            spin_until(ex, lambda: False, 0.5)
-            node.destroy_node()
-            ex.shutdown()
+            pr.spin_for(0.5)  # nothing more may come
         stamps = [round(stamp_seconds(k.header.stamp), 6) for k in keyframes]
         assert len(stamps) == 2 * want and stamps[:want] == stamps[want:]
         assert [k.session for k in keyframes] == [0] * want + [1] * want  # the backend's cue
