@@ -29,7 +29,7 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ms_ilc20
 
 
 def load(floor: str, max_age_s: float):
-    filt = FingerprintFilter(Config({"fingerprint.max_age_s": max_age_s}))
+    filt = FingerprintFilter(Config({"fingerprint.max_age_s": max_age_s}).section("fingerprint"))
     stats = LoaderStats()
     fps, pos, trace = [], [], []
     for k, path in enumerate(sorted(floor_dir(SHARED, floor).glob("*.txt.gz"))):

@@ -102,10 +102,12 @@ def run(
     cfg = cfg or Config()
     detector = LoopClosureDetector(cfg)
     if prior_map is None:
-        keyframer = Keyframer(cfg)
+        keyframer = Keyframer.from_config(cfg)
         backend = PoseGraphBackend(cfg)
     else:
-        keyframer = Keyframer(cfg, first_id=len(prior_map), session=prior_map.next_session)
+        keyframer = Keyframer.from_config(
+            cfg, first_id=len(prior_map), session=prior_map.next_session
+        )
         detector.load_map(prior_map)
         backend = PoseGraphBackend.from_map(cfg, prior_map)
     closures: list[LoopClosure] = []

@@ -38,7 +38,7 @@ def test_wider_keyframe_spacing_gives_a_wider_closure_covariance():
     def closure_sigma(factor):
         cfg = Config({"verification.cov_spacing_factor": factor})
         events, _ = run(total_m=220.0)
-        kfr, det = Keyframer(cfg), LoopClosureDetector(cfg)
+        kfr, det = Keyframer.from_config(cfg), LoopClosureDetector(cfg)
         out = []
         for e in events:
             for kf in kfr.add_odometry(e[1]) if e[0] == "odom" else kfr.add_scan(e[1], e[2]):

@@ -17,7 +17,7 @@ from wifi_loop_closure.core.verification import compose, inverse
 
 def detect(events, cfg=None):
     cfg = cfg or Config()
-    kfr, det = Keyframer(cfg), LoopClosureDetector(cfg)
+    kfr, det = Keyframer.from_config(cfg), LoopClosureDetector(cfg)
     online = []
     for e in events:
         kfs = kfr.add_odometry(e[1]) if e[0] == "odom" else kfr.add_scan(e[1], e[2])

@@ -94,7 +94,7 @@ def test_every_scan_has_exactly_one_outcome():
 
 
 def test_huge_scan_keeps_strongest():
-    f = FingerprintFilter(Config({"fingerprint.max_access_points": 10}))
+    f = FingerprintFilter(Config({"fingerprint.max_access_points": 10}).section("fingerprint"))
     readings = [
         R(f"00:11:22:33:{k // 256:02x}:{k % 256:02x}", -30.0 - (k % 90)) for k in range(5000)
     ]
@@ -113,7 +113,7 @@ def test_optional_filters():
             "fingerprint.drop_locally_administered": True,
         }
     )
-    f = FingerprintFilter(cfg)
+    f = FingerprintFilter(cfg.section("fingerprint"))
     readings = mk(4) + [
         R("00:11:22:33:44:0f", -50),
         R("02:11:22:33:44:00", -50),
@@ -132,7 +132,7 @@ def test_optional_filters():
 
 
 def test_allow_list_prefix():
-    f = FingerprintFilter(Config({"fingerprint.bssid_allow": ["AA-BB-CC"]}))
+    f = FingerprintFilter(Config({"fingerprint.bssid_allow": ["AA-BB-CC"]}).section("fingerprint"))
     fp = f.build(1.0, mk(3, "aa:bb:cc:00:00:") + mk(3))
     assert len(fp) == 3 and all(b.startswith("aa:bb:cc") for b in fp.bssids)
     assert f.counters["not_allowed"] == 3
@@ -140,4 +140,4 @@ def test_allow_list_prefix():
 
 def test_bad_prefix_names_parameter():
     with pytest.raises(ParameterError, match="fingerprint.bssid_deny"):
-        FingerprintFilter(Config({"fingerprint.bssid_deny": ["xyz"]}))
+        FingerprintFilter(Config({"fingerprint.bssid_deny": ["xyz"]}).section("fingerprint"))

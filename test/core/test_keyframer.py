@@ -25,7 +25,7 @@ def test_keyframe_interpolated_ids_consecutive():
 
 
 def test_fingerprint_waits_for_odometry_then_released():
-    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}))
+    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}).section("keyframes"))
     k.add_odometry(S(0.0, 0.0, 0.0, 0.0))
     assert k.add_fingerprint(fp(0.5)) == []
     assert k.counters["fingerprints_waiting"] == 1
@@ -45,7 +45,7 @@ def test_no_odometry_at_all_is_counted():
 
 
 def test_expire_against_now_and_queue_bound():
-    k = Keyframer(Config({"keyframes.max_waiting_fingerprints": 2}))
+    k = Keyframer(Config({"keyframes.max_waiting_fingerprints": 2}).section("keyframes"))
     for t in (1.0, 1.1, 1.2):
         k.add_fingerprint(fp(t))
     assert k.counters["skip_wait_queue_full"] == 1
@@ -54,7 +54,11 @@ def test_expire_against_now_and_queue_bound():
 
 
 def test_older_than_buffer_gap_and_out_of_order():
-    k = Keyframer(Config({"keyframes.odom_buffer_s": 5.0, "keyframes.max_odom_gap_s": 1.0}))
+    k = Keyframer(
+        Config({"keyframes.odom_buffer_s": 5.0, "keyframes.max_odom_gap_s": 1.0}).section(
+            "keyframes"
+        )
+    )
     for t in range(20):
         k.add_odometry(S(float(t), float(t), 0.0, 0.0))
     k.add_odometry(S(25.0, 25.0, 0.0, 0.0))
@@ -71,7 +75,7 @@ def test_older_than_buffer_gap_and_out_of_order():
 
 
 def test_min_spacing():
-    k = Keyframer(Config({"keyframes.min_spacing_m": 1.5}))
+    k = Keyframer(Config({"keyframes.min_spacing_m": 1.5}).section("keyframes"))
     for t in range(11):
         k.add_odometry(S(float(t), float(t), 0.0, 0.0))
     kfs = [kf for t in range(11) for kf in k.add_fingerprint(fp(float(t)))]
@@ -92,7 +96,7 @@ def test_waiting_is_timed_on_the_callers_clock():
     """A live node passes arrival times of a steady clock: a fingerprint whose odometry lags
     in the callback queue waits max_wait_s of that clock, whatever the stamps say (here the
     odometry's arrival is its stamp, long before: only the fingerprints' arrivals count)."""
-    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}))
+    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}).section("keyframes"))
     k.add_odometry(S(0.0, 0.0, 0.0, 0.0))
     # a burst: scans 1 s apart in stamps, arriving 0.1 s apart on the clock
     for n in range(1, 6):
@@ -117,7 +121,7 @@ def test_a_lagging_odometry_stream_keeps_a_fingerprint_waiting():
     """On a busy machine the odometry callbacks lag behind the fingerprint's: while odometry
     keeps arriving the fingerprint waits (longer than max_wait_s) and becomes its keyframe;
     once the stream goes quiet for max_wait_s, what still waits expires."""
-    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}))
+    k = Keyframer(Config({"keyframes.max_wait_s": 2.0}).section("keyframes"))
     k.add_odometry(S(0.0, 0.0, 0.0, 0.0), now=100.0)
     assert k.add_scan(10.0, READ, now=100.0) == []
     for n in range(1, 100):  # stamps 0.1..9.9 s arrive over 5 s of the clock

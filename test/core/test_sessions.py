@@ -149,7 +149,7 @@ def test_build_map_renumbers_without_unrelocalised_sessions():
 
 
 def test_keyframer_sessions_continue_ids_and_allow_time_to_jump_back():
-    kfr = Keyframer(Config(), first_id=100, session=3)
+    kfr = Keyframer(first_id=100, session=3)
 
     def feed(t0: float) -> list:
         out = []
@@ -201,7 +201,7 @@ def test_a_bag_replayed_twice_relocalises_against_its_first_pass():
 
     events = simulate(SimConfig(duration_s=300.0)).events()
     cfg = Config()
-    kfr, det, b = Keyframer(cfg), LoopClosureDetector(cfg), PoseGraphBackend(cfg)
+    kfr, det, b = Keyframer.from_config(cfg), LoopClosureDetector(cfg), PoseGraphBackend(cfg)
 
     def feed():
         for ev in events:

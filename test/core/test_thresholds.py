@@ -62,7 +62,7 @@ def test_no_contrast_falls_back_to_fixed_values():
 def test_detector_reports_and_uses_its_thresholds(mode):
     cfg = Config({"detection.threshold_mode": mode})
     events, _ = run(total_m=220.0)
-    kfr, det = Keyframer(cfg), LoopClosureDetector(cfg)
+    kfr, det = Keyframer.from_config(cfg), LoopClosureDetector(cfg)
     for e in events:
         for kf in kfr.add_odometry(e[1]) if e[0] == "odom" else kfr.add_scan(e[1], e[2]):
             det.add_keyframe(kf)

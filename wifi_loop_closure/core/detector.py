@@ -1,6 +1,6 @@
 """The online loop-closure detector: the one code path of the node, the pipeline and benchmarks.
 
-    kfr = Keyframer(cfg); det = LoopClosureDetector(cfg)
+    kfr = Keyframer.from_config(cfg); det = LoopClosureDetector(cfg)
     for each odometry sample:  for kf in kfr.add_odometry(s): closures += det.add_keyframe(kf)
     for each scan:             for kf in kfr.add_scan(t, readings): closures += det.add_keyframe(kf)
     at the end:                kfr.flush(); closures += det.flush()

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import Config, ParameterError
+from .params import FingerprintParams, ParameterError
 from .types import AccessPointReading
 
 _HEX12 = re.compile(r"^[0-9a-f]{12}$")
@@ -117,8 +117,8 @@ class FingerprintFilter:
     kept), then the cut to the strongest `max_access_points` and the `min_access_points` test.
     """
 
-    def __init__(self, cfg: Config | None = None, keep_meta: bool = False):
-        p = (cfg or Config()).section("fingerprint")
+    def __init__(self, params: FingerprintParams = FingerprintParams(), keep_meta: bool = False):
+        p = params
         self.min_rssi = p.min_rssi_dbm
         self.max_age = p.max_age_s
         self.allow = tuple(normalize_prefix(x, "fingerprint.bssid_allow") for x in p.bssid_allow)

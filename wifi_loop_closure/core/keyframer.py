@@ -20,7 +20,7 @@ from collections.abc import Iterable
 
 from .fingerprint import Fingerprint, FingerprintFilter
 from .odometry import OK, TOO_NEW, OdometryBuffer
-from .params import Config
+from .params import Config, KeyframeParams
 from .types import AccessPointReading, Keyframe, OdometrySample
 
 
@@ -28,10 +28,16 @@ class Keyframer:
     """`first_id`/`session`: where numbering starts, e.g. after the keyframes and sessions of
     a loaded map (ids continue the map's, so one id names one keyframe in the merged graph)."""
 
-    def __init__(self, cfg: Config | None = None, *, first_id: int = 0, session: int = 0):
-        cfg = cfg or Config()
-        p = cfg.section("keyframes")
-        self.filter = FingerprintFilter(cfg)
+    def __init__(
+        self,
+        params: KeyframeParams = KeyframeParams(),
+        fingerprints: FingerprintFilter | None = None,
+        *,
+        first_id: int = 0,
+        session: int = 0,
+    ):
+        p = params
+        self.filter = FingerprintFilter() if fingerprints is None else fingerprints
         self.odometry = OdometryBuffer(p.odom_buffer_s, p.max_odom_gap_s)
         self.max_wait_s = p.max_wait_s
         self.max_waiting = p.max_waiting_fingerprints
@@ -43,6 +49,12 @@ class Keyframer:
         self._waiting: list[tuple[Fingerprint, float]] = []  # (fp, arrival), by stamp
         self._odom_arrival = -math.inf  # when the latest odometry sample arrived
         self._counters: dict[str, int] = {}
+
+    @classmethod
+    def from_config(cls, cfg: Config, *, first_id: int = 0, session: int = 0) -> Keyframer:
+        """With the keyframes and fingerprint sections of `cfg`."""
+        fingerprints = FingerprintFilter(cfg.section("fingerprint"))
+        return cls(cfg.section("keyframes"), fingerprints, first_id=first_id, session=session)
 
     @property
     def counters(self) -> dict[str, int]:

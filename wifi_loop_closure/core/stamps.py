@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Generic, Self, TypeVar
 
-from .params import Config
+from .params import KeyframeParams
 
 T = TypeVar("T")
 
@@ -54,7 +54,11 @@ class Admitted(Generic[T]):
 
 
 class StampGuard(Generic[T]):
-    def __init__(self, max_jump_s: float = 30.0, confirmations: int = 5):
+    def __init__(
+        self,
+        max_jump_s: float = KeyframeParams.max_stamp_jump_s,
+        confirmations: int = KeyframeParams.stamp_jump_confirmations,
+    ):
         if not (max_jump_s > 0 and math.isfinite(max_jump_s)):
             raise ValueError(f"max_jump_s must be > 0, got {max_jump_s}")
         if confirmations < 1:
@@ -69,9 +73,8 @@ class StampGuard(Generic[T]):
         self.sessions_started = 0
 
     @classmethod
-    def from_config(cls, cfg: Config | None = None) -> Self:
-        p = (cfg or Config()).section("keyframes")
-        return cls(p.max_stamp_jump_s, p.stamp_jump_confirmations)
+    def from_params(cls, params: KeyframeParams) -> Self:
+        return cls(params.max_stamp_jump_s, params.stamp_jump_confirmations)
 
     def _count(self, key: str, n: int) -> None:
         v = self.counters.get(key, 0) + n

@@ -78,7 +78,7 @@ class LoopClosureNode(Node):
         self.maps.set_handlers(self.flush, self.reset, lambda: self.keyframer.keyframes)
         # Far-off stamps are quarantined before they reach the keyframer; a confirmed jump
         # (clock reset, a replay that looped) starts a new session.
-        self.guard: StampGuard = StampGuard.from_config(self.cfg)
+        self.guard: StampGuard = StampGuard.from_params(self.cfg.section("keyframes"))
         self._outliers_logged: set[str] = set()
         self.closures: list[LoopClosure] = []
         self._odom_frame = ros.odom_frame

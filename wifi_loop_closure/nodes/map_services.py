@@ -86,8 +86,10 @@ class MapServices:
     # --- what the node builds with the map --------------------------------------------------
     def keyframer(self) -> Keyframer:
         if self.prior is None:
-            return Keyframer(self.cfg)
-        return Keyframer(self.cfg, first_id=len(self.prior), session=self.prior.next_session)
+            return Keyframer.from_config(self.cfg)
+        return Keyframer.from_config(
+            self.cfg, first_id=len(self.prior), session=self.prior.next_session
+        )
 
     def detector(self) -> LoopClosureDetector:
         det = LoopClosureDetector(self.cfg)
