@@ -71,7 +71,7 @@
       odom_sigma_yaw_per_m: 0.001
       odom_sigma_yaw_per_rad: 0.02
       loop_sigma_xy_min_m: 0.5
-      loop_sigma_yaw_min_rad: 0.15
+      loop_sigma_yaw_min_rad: 1.0
       robust_kernel: cauchy
       robust_kernel_scale: 3.0
       loop_extra_iterations: 1

@@ -320,3 +320,30 @@ def test_correction_maps_newer_odometry_into_the_map(drift):
     step = Pose2(2.0, 0.5, 0.1)  # odometry moved on after the latest keyframe
     newer = backend.corrected_pose(compose(odom_latest, step))
     assert np.allclose(newer.as_array(), compose(opt, step).as_array(), atol=1e-9)
+
+
+def test_default_yaw_floor_keeps_a_closure_heading_error_out_of_the_map():
+    # A WiFi closure right in position but 15 deg off in yaw while claiming 3 deg (as on the
+    # real data): with the default floor it acts as a position constraint, so its yaw error
+    # barely moves the map; with the earlier 0.15 rad floor it undid a third of the gain
+    # (measured: ATE 1.72 m exact, 2.06 m at 15 deg; default: 1.75 / 1.76; odometry 2.16).
+    odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=0.0005, scale=1.01)
+
+    def run_with_yaw_error(cfg: Config, deg: float) -> float:
+        backend = PoseGraphBackend(cfg)
+        for kf in keyframes(odom, trav):
+            backend.add_keyframe(kf)
+            if kf.id == 200:
+                t = true_closure(TRUTH, 40, 200, sigma_yaw=math.radians(3.0))
+                lc = LoopClosure(
+                    40, 200, 40.0, 200.0, t.dx, t.dy, t.dyaw + math.radians(deg), t.covariance
+                )
+                assert backend.add_loop_closure(lc) == "added"
+        return ate(backend)
+
+    before = ate_rmse(TRUTH, odom)
+    exact, off = run_with_yaw_error(Config(), 0.0), run_with_yaw_error(Config(), 15.0)
+    assert exact < 0.9 * before, (exact, before)  # the closure does correct the drift
+    assert off < 1.05 * exact, (off, exact)
+    tight = Config({"backend.loop_sigma_yaw_min_rad": 0.15})
+    assert run_with_yaw_error(tight, 15.0) > 1.1 * run_with_yaw_error(tight, 0.0)

@@ -610,11 +610,12 @@ class BackendParams(Section):
         100.0,
     )
     loop_sigma_yaw_min_rad: float = param(
-        0.15,
+        1.0,
         "Floor on a loop closure's yaw sigma (rad). A WiFi closure's yaw comes from the "
-        "shape of two short odometry tracks and is rougher than its position; 0.15 (8.6 "
-        "deg) lets a closure correct position and leaves the heading mostly to the "
-        "odometry. Lower it when closures come with a trustworthy heading.",
+        "shape of two short odometry tracks and is rougher than its position (real data: "
+        "7-16 deg off on closures within 3 m); 1.0 makes a closure a position constraint "
+        "and leaves the heading to the odometry, which several closures still correct. "
+        "Lower it when closures come with a trustworthy heading.",
         1e-05,
         10.0,
     )
