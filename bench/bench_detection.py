@@ -77,7 +77,9 @@ def _reference_sample(
     """Literal search + verification for keyframes `ids`; timing and agreement with fast."""
     p = cfg.section("detection")
     sim = det.similarity
-    verifier = SequenceVerifier(cfg, LiteralSimilarity(cfg))
+    verifier = SequenceVerifier(
+        cfg.section("verification"), LiteralSimilarity(cfg.section("similarity"))
+    )
     travelled = [k.travelled_distance_m for k in det.keyframes]
     search_s, verify_s, per_kf, per_cand, agree = [], [], [], [], 0
     for j in ids:

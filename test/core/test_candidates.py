@@ -5,6 +5,7 @@ from wifi_loop_closure.core.candidates import CandidateIndex
 from wifi_loop_closure.core.fingerprint import Fingerprint
 from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.reference import candidates_literal
+from wifi_loop_closure.core.similarity import SimilarityModel
 
 
 def random_sequence(rng, n=120, vocab=60):
@@ -35,7 +36,7 @@ def test_fast_equals_literal(formula, seed):
             "detection.max_candidates": 7,
         }
     )
-    index = CandidateIndex(cfg)
+    index = CandidateIndex(cfg.section("detection"), SimilarityModel(cfg.section("similarity")))
     dicts = [f.as_dict() for f in fps]
     total = 0
     for n, (fp, d) in enumerate(zip(fps, dist)):
@@ -60,7 +61,7 @@ def test_fast_equals_literal(formula, seed):
 
 def test_eligibility_by_travelled_distance():
     cfg = Config({"detection.min_accumulated_distance_m": 50.0})
-    index = CandidateIndex(cfg)
+    index = CandidateIndex(cfg.section("detection"))
     fp = Fingerprint.from_mapping(0, {"00:00:00:00:00:01": -50.0, "00:00:00:00:00:02": -60.0})
     for n, d in enumerate([0.0, 10.0, 49.0, 60.0]):
         index.add(n, d, fp)
@@ -79,7 +80,9 @@ def test_out_of_sequence_add_raises():
 
 def test_cost_grows_with_postings_not_keyframes():
     # 2000 keyframes that share nothing with the query: no posting touched
-    index = CandidateIndex(Config({"detection.min_accumulated_distance_m": 0.0}))
+    index = CandidateIndex(
+        Config({"detection.min_accumulated_distance_m": 0.0}).section("detection")
+    )
     for n in range(2000):
         bssid = f"00:00:00:01:{n // 256:02x}:{n % 256:02x}"
         index.add(n, float(n), Fingerprint.from_mapping(n, {bssid: -50.0}))

@@ -31,7 +31,7 @@ def test_cached_window_matrix_equals_similarity_matrix(formula):
     cfg = Config({"similarity.formula": formula, "detection.min_similarity": 0.05})
     kfs = random_keyframes(90, seed=3)
     det = LoopClosureDetector(cfg)
-    model = SimilarityModel(cfg)
+    model = SimilarityModel(cfg.section("similarity"))
     rng = np.random.default_rng(0)
     checked = 0
     for kf in kfs:
@@ -65,7 +65,7 @@ def test_verification_same_with_cached_rows():
     det = LoopClosureDetector()
     for kf in kfs:
         det.add_keyframe(kf)
-    verifier = SequenceVerifier(Config(), SimilarityModel())
+    verifier = SequenceVerifier(Config().section("verification"), SimilarityModel())
     verifier.min_node_sim = 0.0
     verifier.min_pairs = 3
     verifier.min_mean_match_sim = 0.0

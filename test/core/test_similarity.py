@@ -67,6 +67,8 @@ def test_matrix_equals_pairs_and_literal():
 
 
 def test_model_reads_config():
-    m = SimilarityModel(Config({"similarity.sigma_db": 2.0, "similarity.formula": "product"}))
+    m = SimilarityModel(
+        Config({"similarity.sigma_db": 2.0, "similarity.formula": "product"}).section("similarity")
+    )
     assert (m.sigma, m.formula) == (2.0, "product")
     assert math.isclose(m.pair(FA, FB), 0.5 * 0.5 * math.exp(-16 / 8))

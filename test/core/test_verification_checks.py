@@ -68,7 +68,7 @@ def diagonal_sims(scale: float = 0.8) -> np.ndarray:
 
 def verifier(sims: np.ndarray, **params) -> SequenceVerifier:
     cfg = Config({f"verification.{k}": v for k, v in params.items()})
-    return SequenceVerifier(cfg, Planted(sims))
+    return SequenceVerifier(cfg.section("verification"), Planted(sims))
 
 
 def test_planted_true_pair_is_accepted_with_the_drift_undone():

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fingerprint import Fingerprint
-from .params import Config
+from .params import DetectionParams
 from .similarity import SimilarityModel
 
 # Candidates are ranked by similarity rounded to this many decimals, ties going to the older
@@ -61,13 +61,14 @@ class Candidates:
 class CandidateIndex:
     """Keyframe fingerprints indexed by AP; keyframes must be added with ids 0, 1, 2, ..."""
 
-    def __init__(self, cfg: Config | None = None, similarity: SimilarityModel | None = None):
-        cfg = cfg or Config()
-        p = cfg.section("detection")
+    def __init__(
+        self, params: DetectionParams = DetectionParams(), similarity: SimilarityModel | None = None
+    ):
+        p = params
         self.min_distance_m = p.min_accumulated_distance_m
         self.min_similarity = p.min_similarity
         self.max_candidates = p.max_candidates
-        self.similarity = similarity or SimilarityModel(cfg)
+        self.similarity = similarity or SimilarityModel()
         self._postings: dict[str, _Postings] = {}
         self._travelled: list[float] = []
         self._sizes = np.zeros(64, dtype=float)  # L per keyframe, grown by doubling

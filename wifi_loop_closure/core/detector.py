@@ -161,9 +161,9 @@ class LoopClosureDetector:
     def __init__(self, cfg: Config | None = None):
         cfg = cfg or Config()
         self.cfg = cfg
-        self.similarity = SimilarityModel(cfg)
-        self.index = CandidateIndex(cfg, self.similarity)
-        self.verifier = SequenceVerifier(cfg, self.similarity)
+        self.similarity = SimilarityModel(cfg.section("similarity"))
+        self.index = CandidateIndex(cfg.section("detection"), self.similarity)
+        self.verifier = SequenceVerifier(cfg.section("verification"), self.similarity)
         self.keyframes: list[Keyframe] = []
         self.best_similarity: list[float] = []  # per keyframe, to earlier eligible ones
         self._pending: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # j -> candidate (ids, sims)
@@ -384,12 +384,14 @@ class LoopClosureDetector:
 
 def similarity_matrix(fingerprints: Sequence[Fingerprint], cfg: Config | None = None) -> np.ndarray:
     """Full pairwise similarity matrix (offline plots)."""
-    return SimilarityModel(cfg).matrix(fingerprints)
+    cfg = cfg or Config()
+    return SimilarityModel(cfg.section("similarity")).matrix(fingerprints)
 
 
 def best_earlier_similarity(keyframes: Sequence[Keyframe], cfg: Config | None = None) -> np.ndarray:
     """Each keyframe's best similarity to earlier eligible keyframes (offline plots)."""
-    index = CandidateIndex(cfg)
+    cfg = cfg or Config()
+    index = CandidateIndex(cfg.section("detection"), SimilarityModel(cfg.section("similarity")))
     out = np.zeros(len(keyframes))
     for n, kf in enumerate(keyframes):
         _, sims = index.scores(kf.fingerprint, index.last_eligible_id(kf.travelled_distance_m))

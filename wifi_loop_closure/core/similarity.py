@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .fingerprint import Fingerprint
-from .params import Config
+from .params import SimilarityParams
 
 GEOMETRIC = "geometric"
 PRODUCT = "product"
@@ -54,12 +54,16 @@ def similarity_from_stats(
 
 
 class SimilarityModel:
-    """Sigma and formula from `Config`; pairwise and matrix similarity."""
+    """Sigma and formula from the similarity section; pairwise and matrix similarity."""
 
     def __init__(
-        self, cfg: Config | None = None, *, sigma: float | None = None, formula: str | None = None
+        self,
+        params: SimilarityParams = SimilarityParams(),
+        *,
+        sigma: float | None = None,
+        formula: str | None = None,
     ):
-        p = (cfg or Config()).section("similarity")
+        p = params
         self.sigma = float(sigma if sigma is not None else p.sigma_db)
         self.formula = formula if formula is not None else p.formula
         if self.formula not in FORMULAS:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .alignment import RigidFit, fit_rigid_2d
-from .params import Config
+from .params import VerificationParams
 from .planar import wrap_angle
 from .similarity import Encoded, SimilarityModel
 from .types import Keyframe, LoopClosure
@@ -90,9 +90,12 @@ class _Alignment:
 
 
 class SequenceVerifier:
-    def __init__(self, cfg: Config | None = None, similarity: SimilarityModel | None = None):
-        cfg = cfg or Config()
-        p = cfg.section("verification")
+    def __init__(
+        self,
+        params: VerificationParams = VerificationParams(),
+        similarity: SimilarityModel | None = None,
+    ):
+        p = params
         self.window_size: int = p.window_size
         self.k = p.k_nearest
         self.max_residual = p.max_mean_residual_m
@@ -111,7 +114,7 @@ class SequenceVerifier:
         self.min_overlap_m = p.min_overlap_m
         self.min_overlap_pairs = p.min_overlap_pairs
         self.overlap_fraction = p.min_overlap_window_fraction
-        self.similarity = similarity or SimilarityModel(cfg)
+        self.similarity = similarity or SimilarityModel()
 
     @property
     def keyframes_after(self) -> int:
