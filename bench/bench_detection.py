@@ -82,10 +82,11 @@ def _reference_sample(
     )
     travelled = [k.travelled_distance_m for k in det.keyframes]
     search_s, verify_s, per_kf, per_cand, agree = [], [], [], [], 0
+    found, above, found_capped, capped = 0, 0, 0, 0
     for j in ids:
         kf = det.keyframes[j]
         t = time.perf_counter()
-        cands = candidates_literal(
+        everything = candidates_literal(  # uncapped: the cap is a sort of what is found
             dicts[:j],
             travelled[:j],
             dicts[j],
@@ -94,9 +95,10 @@ def _reference_sample(
             formula=sim.formula,
             min_distance_m=p.min_accumulated_distance_m,
             min_similarity=p.min_similarity,
-            max_candidates=p.max_candidates,
+            max_candidates=j + 1,
         )
         ts = time.perf_counter() - t
+        cands = everything[: p.max_candidates]
         t = time.perf_counter()
         for i, s in cands:
             verifier.verify(det.keyframes, i, j, s)
@@ -104,6 +106,15 @@ def _reference_sample(
         eligible = det.index.last_eligible_id(kf.travelled_distance_m) + 1
         fast = det.index.query(kf.fingerprint, kf.travelled_distance_m)
         agree += int(list(fast.ids) == [i for i, _ in cands])
+        # candidate recall against the exhaustive (literal) search: of the keyframes above
+        # threshold there, the share the fast search also returns above threshold, and of
+        # the capped candidates (the ones verified), the share among the fast ones
+        f_ids, f_sims = det.index.scores(kf.fingerprint, eligible - 1)
+        f_above = set(f_ids[f_sims >= p.min_similarity].tolist())
+        found += sum(i in f_above for i, _ in everything)
+        above += len(everything)
+        found_capped += len({i for i, _ in cands} & set(fast.ids.tolist()))
+        capped += len(cands)
         search_s.append(ts)
         verify_s.append(tv)
         per_kf.append(ts / max(eligible, 1))
@@ -119,6 +130,9 @@ def _reference_sample(
         "search_s_per_eligible_keyframe": float(np.median(per_kf)),
         "verify_s_per_candidate": float(np.median(per_cand)) if per_cand else None,
         "candidates_agree_with_fast": agree,
+        "candidate_recall": found / above if above else None,
+        "candidates_above_threshold": above,
+        "candidate_recall_capped": found_capped / capped if capped else None,
     }
 
 
@@ -273,6 +287,7 @@ def report(res: dict) -> None:
                 p.get("speedup_median"),
                 p["postings_touched_median"],
                 p["candidates_per_keyframe_mean"],
+                r.get("candidate_recall"),
             ]
         )
     vis = res["config"]["visibility"]
@@ -292,6 +307,7 @@ def report(res: dict) -> None:
             "speed-up",
             "postings",
             "cands/kf",
+            "recall",
         ],
         rows,
     )

@@ -133,6 +133,7 @@ PYTHON_MODULE_KEYS = {
     "rich": None,
     "evo": None,
     "mcap": None,
+    "numba": None,
 }
 
 

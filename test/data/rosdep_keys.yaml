@@ -42,3 +42,6 @@ not_usable:
     debian/rules do not enable GTSAM_BUILD_PYTHON), so `import gtsam` fails; pip install gtsam
   python3-rich: no such key in rosdep/python.yaml; pip install rich
   evo: no rosdep key; pip install evo (evaluation only)
+  python3-numba: >-
+    rosdep/python.yaml resolves it for Ubuntu bionic and focal only, not noble (Jazzy);
+    pip install numba
