@@ -146,6 +146,20 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         "reference measured" if measured else "reference extrapolated",
         name="detection_10k_speedup",
     )
+    v = _get(d10, "reference", "candidate_recall")
+    row(
+        1,
+        f"candidate recall against the exhaustive search{at(d10)}",
+        ">= 0.99",
+        v,
+        "share",
+        None if v is None else v >= 0.99,
+        f"{_get(d10, 'reference', 'candidates_above_threshold')} keyframes above threshold in "
+        f"{_get(d10, 'reference', 'samples')} sampled queries (literal search)"
+        if v is not None
+        else "",
+        name="detection_10k_candidate_recall",
+    )
     v = _get(b10, "odometry_update", "median_ms")
     row(
         2,

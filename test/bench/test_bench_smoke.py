@@ -87,7 +87,13 @@ def test_run_all_summary(tmp_path):
                 "map_size": 10000,
                 "fast": {"total": {"median_ms": 1.0, "p95_ms": 2.0}},
                 "speedup_median": 60.0,
-                "reference": {"measured": True, "total": {"median_ms": 60.0}},
+                "reference": {
+                    "measured": True,
+                    "total": {"median_ms": 60.0},
+                    "candidate_recall": 0.98,
+                    "candidates_above_threshold": 50,
+                    "samples": 8,
+                },
             }
         ]
     }
@@ -116,6 +122,7 @@ def test_run_all_summary(tmp_path):
         "<= 2 ms": True,
         "<= 20 ms": True,
         ">= 50x": True,
+        ">= 0.99": False,  # candidate recall 0.98
         "<= 0.5 ms": False,
         "<= 10 ms": True,
         ">= 1000x": False,

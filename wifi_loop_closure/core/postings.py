@@ -16,7 +16,7 @@ hence similarities and candidates, are the same to the last bit.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit  # type: ignore[import-untyped]
+from numba import njit
 
 from .fingerprint import Fingerprint
 
@@ -134,7 +134,7 @@ class PostingStore:
         return h, s, int(touched)
 
 
-@njit(cache=True, nogil=True)  # type: ignore[misc]
+@njit(cache=True, nogil=True)
 def _accumulate(
     q_ap: np.ndarray,
     q_rssi: np.ndarray,
