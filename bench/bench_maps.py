@@ -43,7 +43,7 @@ def make_map(stream: wl.LapStream, n: int, cfg: Config) -> WifiMap:
     for kf, gt in stream.keyframes(n):
         kfs.append(kf)
         gts.append(gt)
-    backend = PoseGraphBackend(cfg)  # for its noise model only
+    backend = PoseGraphBackend(cfg.section("backend"))  # for its noise model only
     p = cfg.section("backend")
     prior = np.diag(np.square([p.prior_sigma_xy_m, p.prior_sigma_xy_m, p.prior_sigma_yaw_rad]))
     factors = [MapFactor("prior", 0, 0, kfs[0].pose, prior)]

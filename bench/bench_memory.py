@@ -81,7 +81,7 @@ def run(n: int, window: int, sim_duration_s: float) -> dict:
     rss_detector = wl.rss_mb() - rss0
 
     rss1 = wl.rss_mb()
-    backend = PoseGraphBackend(cfg)
+    backend = PoseGraphBackend(cfg.section("backend"))
     lcs = RevisitClosures(stream, cfg)
     stamps: dict[int, float] = {}
     pending = []

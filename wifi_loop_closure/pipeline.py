@@ -103,13 +103,13 @@ def run(
     detector = LoopClosureDetector(cfg)
     if prior_map is None:
         keyframer = Keyframer.from_config(cfg)
-        backend = PoseGraphBackend(cfg)
+        backend = PoseGraphBackend(cfg.section("backend"))
     else:
         keyframer = Keyframer.from_config(
             cfg, first_id=len(prior_map), session=prior_map.next_session
         )
         detector.load_map(prior_map)
-        backend = PoseGraphBackend.from_map(cfg, prior_map)
+        backend = PoseGraphBackend.from_map(cfg.section("backend"), prior_map)
     closures: list[LoopClosure] = []
     status: list[str] = []
     gt_stamps: list[float] = []

@@ -35,7 +35,7 @@ HONEST = {
 
 def run(cfg: Config, odom, trav, closures=CLOSURES, false=None) -> PoseGraphBackend:
     """Feed keyframes in order; each closure arrives with its later keyframe, as live."""
-    backend = PoseGraphBackend(cfg)
+    backend = PoseGraphBackend(cfg.section("backend"))
     for kf in keyframes(odom, trav):
         assert backend.add_keyframe(kf)
         for i, j in closures:
@@ -135,7 +135,9 @@ def test_only_new_factors_reach_isam2(drift):
 def _small_backend(n: int = 10, **overrides) -> tuple[PoseGraphBackend, list]:
     odom, trav = drifting_odometry(TRUTH[: n + 1])
     kfs = keyframes(odom, trav)
-    return PoseGraphBackend(Config({f"backend.{k}": v for k, v in overrides.items()})), kfs
+    return PoseGraphBackend(
+        Config({f"backend.{k}": v for k, v in overrides.items()}).section("backend")
+    ), kfs
 
 
 def _closure(i: int, j: int, cov=None) -> LoopClosure:
@@ -305,7 +307,7 @@ def test_odometry_noise_grows_with_travelled_distance():
 
 
 def test_correction_maps_newer_odometry_into_the_map(drift):
-    empty = PoseGraphBackend(Config())
+    empty = PoseGraphBackend()
     assert empty.latest_correction() == Pose2(0.0, 0.0, 0.0)
     assert empty.optimized_poses() == {}
     odom, trav = drift
@@ -330,7 +332,7 @@ def test_default_yaw_floor_keeps_a_closure_heading_error_out_of_the_map():
     odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=0.0005, scale=1.01)
 
     def run_with_yaw_error(cfg: Config, deg: float) -> float:
-        backend = PoseGraphBackend(cfg)
+        backend = PoseGraphBackend(cfg.section("backend"))
         for kf in keyframes(odom, trav):
             backend.add_keyframe(kf)
             if kf.id == 200:

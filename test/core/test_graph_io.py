@@ -18,7 +18,7 @@ EXACT = Config({"backend.relinearize_threshold": 1e-6})
 
 def build(cfg: Config = EXACT) -> PoseGraphBackend:
     odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=0.01)
-    backend = PoseGraphBackend(cfg)
+    backend = PoseGraphBackend(cfg.section("backend"))
     for kf in keyframes(odom, trav):
         kf.stamp = 1000.0 + 0.5 * kf.id
         backend.add_keyframe(kf)
@@ -71,7 +71,7 @@ def test_read_graph_reoptimises_to_the_same_map(tmp_path):
     backend.iterate(3)
     path = tmp_path / "graph.g2o"
     write_g2o(path, backend.pose_graph())
-    again = PoseGraphBackend.from_pose_graph(EXACT, read_g2o(path))
+    again = PoseGraphBackend.from_pose_graph(EXACT.section("backend"), read_g2o(path))
     again.iterate(3)
     assert again.counters["loops_added"] == 4
     a, b = backend.optimized_poses(), again.optimized_poses()
@@ -98,7 +98,7 @@ def test_foreign_style_file_with_interleaved_edges(tmp_path):
     g = read_g2o(path)
     assert [(e.from_id, e.to_id) for e in g.odometry] == [(1, 2), (0, 1)]
     assert [(e.from_id, e.to_id) for e in g.loops] == [(0, 2)]
-    backend = PoseGraphBackend.from_pose_graph(Config(), g)
+    backend = PoseGraphBackend.from_pose_graph(Config().section("backend"), g)
     assert backend.num_keyframes == 3
 
 
@@ -133,4 +133,4 @@ def test_missing_file_and_broken_chain(tmp_path):
         "EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n"
     )
     with pytest.raises(ValueError, match="no odometry edge 1->2"):
-        PoseGraphBackend.from_pose_graph(Config(), read_g2o(path))
+        PoseGraphBackend.from_pose_graph(Config().section("backend"), read_g2o(path))

@@ -20,7 +20,7 @@ HONEST = Config(
 
 def graph_with(false: bool, yaw_bias_per_m: float = 0.004):
     odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=yaw_bias_per_m, scale=1.03)
-    backend = PoseGraphBackend(HONEST)
+    backend = PoseGraphBackend(HONEST.section("backend"))
     for kf in keyframes(odom, trav):
         backend.add_keyframe(kf)
     for i, j in ((0, 160), (50, 210), (100, 260), (160, 320)):

@@ -36,7 +36,7 @@ def two_sessions(n0: int = 60, n1: int = 40):
 
 def test_new_session_floats_until_a_closure_relocalises_it():
     truth, kf0, kf1 = two_sessions()
-    b = PoseGraphBackend(Config())
+    b = PoseGraphBackend()
     for kf in kf0:
         b.add_keyframe(kf)
     for kf in kf1[:15]:
@@ -75,7 +75,7 @@ def test_new_session_floats_until_a_closure_relocalises_it():
 
 def test_no_odometry_factor_across_sessions():
     _, kf0, kf1 = two_sessions()
-    b = PoseGraphBackend(Config())
+    b = PoseGraphBackend()
     for kf in kf0 + kf1:
         b.add_keyframe(kf)
     assert all(
@@ -87,7 +87,7 @@ def test_no_odometry_factor_across_sessions():
 
 def test_start_session_without_new_session_number():
     _, kf0, kf1 = two_sessions()
-    b = PoseGraphBackend(Config())
+    b = PoseGraphBackend()
     for kf in kf0:
         b.add_keyframe(kf)
     b.start_session()
@@ -98,7 +98,7 @@ def test_start_session_without_new_session_number():
 
 def test_abandoned_session_stays_out_of_the_graph_and_the_map():
     truth, kf0, kf1 = two_sessions()
-    b = PoseGraphBackend(Config())
+    b = PoseGraphBackend()
     for kf in kf0 + kf1[:10]:
         b.add_keyframe(kf)
     later = [
@@ -121,7 +121,7 @@ def test_abandoned_session_stays_out_of_the_graph_and_the_map():
 
 def test_backend_from_map_keeps_the_map_and_starts_a_new_session():
     wmap = small_map()
-    b = PoseGraphBackend.from_map(Config(), wmap)
+    b = PoseGraphBackend.from_map(Config().section("backend"), wmap)
     poses = b.optimized_poses()
     assert len(poses) == 24
     assert (
@@ -141,7 +141,7 @@ def test_build_map_renumbers_without_unrelocalised_sessions():
         kf.fingerprint = fingerprint(kf.id, kf.stamp)
     for kf in kf1:
         kf.fingerprint = fingerprint(kf.id, kf.stamp)
-    b = PoseGraphBackend(Config())
+    b = PoseGraphBackend()
     for kf in kf0 + kf1:
         b.add_keyframe(kf)
     wmap = build_map(kf0 + kf1, b, Config().as_dict())
@@ -201,7 +201,11 @@ def test_a_bag_replayed_twice_relocalises_against_its_first_pass():
 
     events = simulate(SimConfig(duration_s=300.0)).events()
     cfg = Config()
-    kfr, det, b = Keyframer.from_config(cfg), LoopClosureDetector(cfg), PoseGraphBackend(cfg)
+    kfr, det, b = (
+        Keyframer.from_config(cfg),
+        LoopClosureDetector(cfg),
+        PoseGraphBackend(cfg.section("backend")),
+    )
 
     def feed():
         for ev in events:

@@ -33,7 +33,7 @@ import gtsam
 import numpy as np
 
 from .map_store import MapFactor, WifiMap
-from .params import Config
+from .params import BackendParams
 from .planar import between, compose, inverse
 from .pose_graph import Edge, PoseGraph
 from .types import Keyframe, LoopClosure, Pose2
@@ -143,8 +143,8 @@ class _Floating:
 class PoseGraphBackend:
     """Incremental pose graph over keyframes (see the module docstring)."""
 
-    def __init__(self, cfg: Config):
-        self._p = cfg.section("backend")
+    def __init__(self, params: BackendParams = BackendParams()):
+        self._p = params
         isam_params = gtsam.ISAM2Params()
         isam_params.setRelinearizeThreshold(self._p.relinearize_threshold)
         isam_params.relinearizeSkip = self._p.relinearize_skip  # no setter in gtsam 4.3.0
@@ -692,10 +692,10 @@ class PoseGraphBackend:
         return self._graph.ids
 
     @classmethod
-    def from_map(cls, cfg: Config, wmap: WifiMap) -> PoseGraphBackend:
+    def from_map(cls, params: BackendParams, wmap: WifiMap) -> PoseGraphBackend:
         """The graph of a saved map, started at its optimised poses; every keyframe given
         afterwards starts a new session (its own odometry frame)."""
-        backend = cls(cfg)
+        backend = cls(params)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         g = backend._graph
@@ -742,12 +742,12 @@ class PoseGraphBackend:
         return backend
 
     @classmethod
-    def from_pose_graph(cls, cfg: Config, graph: PoseGraph) -> PoseGraphBackend:
+    def from_pose_graph(cls, params: BackendParams, graph: PoseGraph) -> PoseGraphBackend:
         """Rebuild a backend from a stored graph (e.g. read from g2o), keeping its covariances.
 
-        Loop edges get the robust kernel of `cfg`; g2o files do not store one.
+        Loop edges get the robust kernel of `params`; g2o files do not store one.
         """
-        backend = cls(cfg)
+        backend = cls(params)
         ids = graph.ids
         if not ids:
             return backend

@@ -148,18 +148,18 @@ class BackendNode(Node):
         """The graph of the map at `path` (ros.map_path, shared with the loop-closure node)
         if there is one: keyframes then start a new session in it (docs/maps.md)."""
         if not path or not os.path.exists(path):
-            return PoseGraphBackend(self.cfg)
+            return PoseGraphBackend(self.cfg.section("backend"))
         try:
             wmap = load_map(path, self.cfg)
         except MapError as exc:
             self.get_logger().error(f"{exc}; running without it")
             self._failsafe.counts["map_load_failed"] = 1
-            return PoseGraphBackend(self.cfg)
+            return PoseGraphBackend(self.cfg.section("backend"))
         self._stamps.update({k.id: k.stamp for k in wmap.keyframes})
         self.get_logger().info(
             f"map {path}: {len(wmap)} keyframes; map->odom follows once the new session relocalises"
         )
-        return PoseGraphBackend.from_map(self.cfg, wmap)
+        return PoseGraphBackend.from_map(self.cfg.section("backend"), wmap)
 
     def _count(self, kind: str) -> None:
         self._failsafe.count(kind)

@@ -70,9 +70,9 @@ class MapServices:
         elif self.path:
             log.info(f"map {self.path} does not exist yet: a new map, written by ~/save_map")
         self.backend = (
-            PoseGraphBackend(cfg)
+            PoseGraphBackend(cfg.section("backend"))
             if self.prior is None
-            else PoseGraphBackend.from_map(cfg, self.prior)
+            else PoseGraphBackend.from_map(cfg.section("backend"), self.prior)
         )
         self._seen_relocalisations = 0
         self.relocalisations: list[Relocalisation] = []
