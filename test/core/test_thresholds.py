@@ -24,7 +24,7 @@ def feed(t, near, far, n=50):
 
 
 def test_adaptive_thresholds_sit_between_look_alikes_and_same_place():
-    t = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}))
+    t = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}).section("detection"))
     feed(t, near=0.5, far=0.2)
     r = t.report()
     assert r["state"] == "adaptive"
@@ -35,24 +35,24 @@ def test_adaptive_thresholds_sit_between_look_alikes_and_same_place():
     assert r["min_similarity"] == pytest.approx(lo + 0.25 * (hi - lo), abs=1e-3)
     assert r["min_mean_match_similarity"] == pytest.approx(lo + 0.5 * (hi - lo), abs=1e-3)
     # a building with less contrast gets lower thresholds
-    t2 = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}))
+    t2 = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}).section("detection"))
     feed(t2, near=0.35, far=0.2)
     assert t2.min_mean_match_similarity < t.min_mean_match_similarity
 
 
 def test_fixed_mode_and_warm_up_keep_the_set_values():
     cfg = Config({"detection.threshold_mode": "fixed", "detection.min_similarity": 0.33})
-    t = AdaptiveThresholds(cfg)
+    t = AdaptiveThresholds(cfg.section("detection"))
     feed(t, near=0.5, far=0.2)
     assert t.min_similarity == 0.33 and t.report()["state"] == "fixed"
-    warm = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}))
+    warm = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}).section("detection"))
     feed(warm, near=0.5, far=0.2, n=5)  # 5 near pairs < adaptive_min_near_pairs
     assert warm.min_similarity == Config()["detection.min_similarity"]
     assert warm.report()["state"].startswith("warming up")
 
 
 def test_no_contrast_falls_back_to_fixed_values():
-    t = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}))
+    t = AdaptiveThresholds(Config({"detection.threshold_mode": "adaptive"}).section("detection"))
     feed(t, near=0.1, far=0.9)
     assert "no contrast" in t.report()["state"]
     assert t.min_similarity == Config()["detection.min_similarity"]

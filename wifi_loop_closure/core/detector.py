@@ -193,7 +193,7 @@ class LoopClosureDetector:
         self._travel_offset = 0.0  # of the current session on the index's travel axis
         self._new_session = False
         self.map_keyframes = 0  # how many keyframes came from a loaded map
-        self.thresholds = AdaptiveThresholds(cfg)
+        self.thresholds = AdaptiveThresholds(cfg.section("detection"), cfg.section("verification"))
         self._xy = np.zeros((64, 2))  # odometry positions by id, grown by doubling
 
     # --- sessions -------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import Config
+from .params import DetectionParams, VerificationParams
 
 FIXED = "fixed"
 ADAPTIVE = "adaptive"
@@ -52,10 +52,12 @@ def _quantile(hist: np.ndarray, total: int, q: float) -> float:
 class AdaptiveThresholds:
     """Running near/far similarity statistics and the thresholds derived from them."""
 
-    def __init__(self, cfg: Config | None = None):
-        cfg = cfg or Config()
-        d = cfg.section("detection")
-        v = cfg.section("verification")
+    def __init__(
+        self,
+        detection: DetectionParams = DetectionParams(),
+        verification: VerificationParams = VerificationParams(),
+    ):
+        d, v = detection, verification
         self.mode = d.threshold_mode
         if self.mode not in MODES:
             raise ValueError(f"unknown threshold mode {self.mode!r}; use one of {MODES}")
