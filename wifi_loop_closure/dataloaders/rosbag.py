@@ -48,6 +48,7 @@ from wifi_loop_closure.core.ordering import (
     STREAM,
     ReorderBuffer,
 )
+from wifi_loop_closure.core.params import KeyframeParams
 from wifi_loop_closure.core.planar import seconds_from_ns
 from wifi_loop_closure.core.stamps import NEW_SESSION, StampGuard
 from wifi_loop_closure.core.types import OdometrySample
@@ -129,8 +130,8 @@ class RosbagLoader:
         *,
         require_ground_truth: bool = False,
         reorder_window_s: float = 10.0,
-        max_stamp_jump_s: float = 30.0,
-        stamp_jump_confirmations: int = 5,
+        max_stamp_jump_s: float = KeyframeParams.max_stamp_jump_s,
+        stamp_jump_confirmations: int = KeyframeParams.stamp_jump_confirmations,
     ):
         """ground_truth_topic: used when the bag has it; None never reads ground truth;
         require_ground_truth makes a missing ground-truth topic an error."""

@@ -17,6 +17,8 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from scipy import sparse
 
+from wifi_loop_closure.eval.params import EvaluationParams
+
 TRUE_COLOR, FALSE_COLOR, UNKNOWN_COLOR = "#2ca02c", "#d62728", "#ff7f0e"
 GT_COLOR, ODOM_COLOR, OPT_COLOR = "0.6", "#1f77b4", "#9467bd"
 MAX_MATRIX_PIXELS = 1200  # larger matrices are shown block-max pooled
@@ -27,7 +29,7 @@ GAP_FACTOR = 10.0  # without ground truth: a keyframe gap this many times the me
 def trace_breaks(
     stamps: np.ndarray,
     gt_stamps: np.ndarray | None = None,
-    gt_max_gap_s: float = 1.0,
+    gt_max_gap_s: float = EvaluationParams.gt_max_gap_s,
     sessions: np.ndarray | None = None,
 ) -> np.ndarray:
     """Bool per keyframe: a new trace starts here (never at 0). A trace ends where the session

@@ -23,6 +23,8 @@ from evo.core.filters import FilterException
 from evo.core.sync_method import SyncMethod
 from evo.core.trajectory import PoseTrajectory3D
 
+from wifi_loop_closure.eval.params import EvaluationParams
+
 ALIGNMENTS = ("se2", "origin", "none")
 
 
@@ -56,9 +58,9 @@ def trajectory_errors(
     ref_stamps: np.ndarray,
     ref_poses: np.ndarray,
     *,
-    alignment: str = "se2",
-    max_diff_s: float = 0.1,
-    rpe_delta_m: float = 10.0,
+    alignment: str = EvaluationParams.ate_alignment,
+    max_diff_s: float = EvaluationParams.max_time_diff_s,
+    rpe_delta_m: float = EvaluationParams.rpe_delta_m,
 ) -> dict:
     """ATE/RPE (RMSE, metres) of one estimate against a reference; NaN reference rows
     (unknown ground truth) are ignored."""
@@ -140,7 +142,7 @@ def evaluate_trajectories(
 
 
 def aligned_position_errors(
-    poses: np.ndarray, gt_poses: np.ndarray, alignment: str = "se2"
+    poses: np.ndarray, gt_poses: np.ndarray, alignment: str = EvaluationParams.ate_alignment
 ) -> np.ndarray:
     """Per-pose position error (m) of an estimate against ground truth at the same stamps
     (both (N, 3); NaN rows unknown), after the same alignment as the ATE; NaN where either is
