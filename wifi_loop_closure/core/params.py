@@ -325,10 +325,7 @@ class DetectionParams(Section):
         "consecutive keyframes (same place) and a high quantile of pairs that odometry "
         "says are far apart (look-alikes); the fixed values serve until enough pairs are "
         "seen (LoopClosureDetector.threshold_report() says what was chosen, in either "
-        "mode). Measured with everything else at its default: the same closures on all 8 "
-        "IPIN trials, sim seeds 0-4 and MS ILC; on WiFine F6 (held out) adaptive chose "
-        "0.67/0.72 and found recall 0.85 at precision 0.97, fixed 0.975 at 0.965: fixed "
-        "is the default.",
+        "mode).",
         choices=("fixed", "adaptive"),
     )
     adaptive_far_m: float = param(
@@ -589,9 +586,7 @@ class BackendParams(Section):
     )
     odom_sigma_yaw_per_m: float = param(
         0.001,
-        "Odometry factor yaw sigma growth per metre travelled (rad/m): gyro noise and "
-        "bias (the datasets' drift model: 0.002 rad/sqrt(s) and 0.005 deg/s at walking "
-        "speed).",
+        "Odometry factor yaw sigma growth per metre travelled (rad/m): gyro noise and bias.",
         0.0,
         10.0,
     )
@@ -612,10 +607,10 @@ class BackendParams(Section):
     loop_sigma_yaw_min_rad: float = param(
         1.0,
         "Floor on a loop closure's yaw sigma (rad). A WiFi closure's yaw comes from the "
-        "shape of two short odometry tracks and is rougher than its position (real data: "
-        "7-16 deg off on closures within 3 m); 1.0 makes a closure a position constraint "
-        "and leaves the heading to the odometry, which several closures still correct. "
-        "Lower it when closures come with a trustworthy heading.",
+        "shape of two short odometry tracks and is rougher than its position; 1.0 makes a "
+        "closure a position constraint and leaves the heading to the odometry, which "
+        "several closures still correct. Lower it when closures come with a trustworthy "
+        "heading.",
         1e-05,
         10.0,
     )
