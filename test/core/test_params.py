@@ -83,3 +83,35 @@ def test_section_access_and_replace():
     assert cfg.replace(detection__min_similarity=0.5).section("detection").min_similarity == 0.5
     with pytest.raises(ParameterError):
         cfg.section("nope")
+
+
+def test_sections_are_typed_frozen_and_hold_the_config_values():
+    import dataclasses
+
+    from wifi_loop_closure.core.params import BackendParams, VerificationParams
+    from wifi_loop_closure.scanner.params import ScannerParams
+
+    cfg = Config({"backend.robust_kernel": "huber", "scanner.airodump_extra_args": ["-a"]})
+    b = cfg.section("backend")
+    assert isinstance(b, BackendParams) and b.robust_kernel == "huber"
+    assert cfg.section("backend") is b  # built once per Config
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        b.robust_kernel = "none"
+    assert cfg.section("scanner").airodump_extra_args == ("-a",)  # lists become tuples
+    assert isinstance(cfg.section("scanner"), ScannerParams)
+    # the defaults are the dataclass defaults, and every field is a parameter
+    assert VerificationParams() == Config().section("verification")
+    for section in params.SECTIONS:
+        names = {f"{section.NAME}.{f.name}" for f in dataclasses.fields(section)}
+        assert names == {p.name for p in params.SCHEMA if p.section == section.NAME}
+
+
+def test_the_core_knows_only_its_own_sections():
+    from wifi_loop_closure.core import params as core_params
+
+    assert core_params.Config()["detection.min_similarity"] == 0.3
+    with pytest.raises(ParameterError, match="unknown parameter 'scanner.backend'"):
+        core_params.Config({"scanner.backend": "iw"})
+    with pytest.raises(ParameterError, match="unknown parameter section 'ros'"):
+        core_params.Config().section("ros")
+    assert isinstance(Config({"scanner.backend": "nmcli"}), core_params.Config)
