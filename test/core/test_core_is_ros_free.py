@@ -22,16 +22,25 @@ ROS_MODULES = (
 )
 
 
+def _imports(path):
+    """The absolute module names `path` imports; a relative import that climbs out of the core
+    (`from .. import x`) is given as written, dots first."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level > 1:
+                yield "." * node.level + (node.module or "")
+            elif node.level == 0 and node.module:
+                yield node.module
+
+
+def _offenders(bad):
+    return [f"{p.name}: {n}" for p in sorted(CORE.glob("*.py")) for n in _imports(p) if bad(n)]
+
+
 def test_core_modules_import_no_ros():
-    offenders = []
-    for path in sorted(CORE.glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] in ROS_MODULES]
+    offenders = _offenders(lambda n: n.split(".")[0] in ROS_MODULES)
     assert not offenders, offenders
     assert len(list(CORE.glob("*.py"))) > 10
 
@@ -39,24 +48,11 @@ def test_core_modules_import_no_ros():
 def test_core_imports_nothing_above_it():
     # The import graph runs one way: the scanner, the nodes, the evaluation and the registry
     # (wifi_loop_closure/params.py) import the core, never the reverse.
-    offenders = []
-    for path in sorted(CORE.glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                if node.level > 1:
-                    names = ["." * node.level + (node.module or "")]
-                elif node.level == 0 and node.module:
-                    names = [node.module]
-            offenders += [
-                f"{path.name}: {n}"
-                for n in names
-                if n.startswith(".")
-                or (
-                    n.split(".")[0] == "wifi_loop_closure"
-                    and not n.startswith("wifi_loop_closure.core")
-                )
-            ]
+    def upward(name):
+        top = name.split(".")[0]
+        return name.startswith(".") or (
+            top == "wifi_loop_closure" and not name.startswith("wifi_loop_closure.core")
+        )
+
+    offenders = _offenders(upward)
     assert not offenders, offenders
