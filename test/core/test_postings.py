@@ -5,9 +5,10 @@ from wifi_loop_closure.core.fingerprint import Fingerprint
 from wifi_loop_closure.core.postings import BLOCK, PostingStore
 
 
-def _fp(rng, names, k, t):
+def _fp(rng, names, k, t, integer=False):
     keys = rng.choice(names, size=k, replace=False)
-    return Fingerprint.from_mapping(t, {str(b): float(rng.uniform(-95, -30)) for b in keys})
+    rssi = rng.integers(-95, -30, size=k) if integer else rng.uniform(-95, -30, size=k)
+    return Fingerprint.from_mapping(t, {str(b): float(r) for b, r in zip(keys, rssi)})
 
 
 def _exhaustive(fps, q, max_id):
@@ -25,18 +26,31 @@ def _exhaustive(fps, q, max_id):
     return h, s
 
 
+# RSSI in integer dBm are stored as float32 (exact); from the first RSSI that is not a float32
+# (fractional_from: its keyframe id), all of them as float64
+@pytest.mark.parametrize("fractional_from", [0, BLOCK + 5, None])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_statistics_equal_the_exhaustive_pass_bit_for_bit(seed):
+def test_statistics_equal_the_exhaustive_pass_bit_for_bit(seed, fractional_from):
     rng = np.random.default_rng(seed)
     # the vocabulary grows over time: APs first seen after a block was sealed must still be
     # found in the tail and in later blocks, and ignored in the earlier ones
     names = [f"00:00:00:00:{k // 256:02x}:{k % 256:02x}" for k in range(400)]
     n = 2 * BLOCK + 37
-    fps = [_fp(rng, names[: 60 + (340 * t) // n], int(rng.integers(1, 40)), t) for t in range(n)]
+    fps = [
+        _fp(
+            rng,
+            names[: 60 + (340 * t) // n],
+            int(rng.integers(1, 40)),
+            t,
+            integer=fractional_from is None or t < fractional_from,
+        )
+        for t in range(n)
+    ]
     store = PostingStore()
     for fp in fps:
         store.add(fp)
-    queries = [_fp(rng, names, 50, 0) for _ in range(4)] + [fps[5], fps[-1]]
+    assert store._rssi.dtype == (np.float32 if fractional_from is None else np.float64)
+    queries = [_fp(rng, names, 50, 0, integer=q % 2 == 0) for q in range(4)] + [fps[5], fps[-1]]
     for q in queries:
         for max_id in (0, BLOCK - 1, BLOCK, 2 * BLOCK + 3, n - 1):
             h, s, touched = store.accumulate(q, max_id)

@@ -23,7 +23,7 @@ from .fingerprint import Fingerprint
 # Keyframes per sealed block: large enough that the per-block work of a query (one offset
 # lookup per query AP) is small against the postings read, small enough that the tail scan
 # (all postings of < BLOCK keyframes) stays a fraction of a dense query.
-BLOCK = 256
+BLOCK = 256  # at most 256: ids within a block are stored as uint8
 
 
 def _grow(a: np.ndarray, need: int) -> np.ndarray:
@@ -39,9 +39,12 @@ class PostingStore:
 
     def __init__(self) -> None:
         self.vocab: dict[str, int] = {}  # BSSID -> AP id
-        # sealed blocks: postings (id, rssi) AP-major within each block
-        self._ids = np.empty(1024, dtype=np.int32)
-        self._rssi = np.empty(1024)
+        # sealed blocks: postings AP-major within each block, as (id - block's first id, rssi):
+        # 1 + 4 bytes a posting while every RSSI so far is exactly a float32 (integer dBm
+        # always is), 1 + 8 from the first one that is not. The query reads all of them, so
+        # their size is its memory traffic: a third of the int32 + float64 layout.
+        self._ids = np.empty(1024, dtype=np.uint8)
+        self._rssi = np.empty(1024, dtype=np.float32)
         self._n = 0
         # per block: its AP offsets start at _ptr[_base[b]], for APs 0.._naps[b]-1 (the
         # vocabulary when it was sealed; later APs have no postings in it)
@@ -67,6 +70,10 @@ class PostingStore:
         self._tail_rssi = _grow(self._tail_rssi, o + len(aps))
         self._tail_ap[o : o + len(aps)] = aps
         self._tail_rssi[o : o + len(aps)] = fp.rssi
+        if self._rssi.dtype == np.float32 and not np.array_equal(
+            fp.rssi.astype(np.float32), fp.rssi
+        ):
+            self._rssi = self._rssi.astype(np.float64)  # exact: widening loses nothing
         self._tail_kf += 1
         self._tail_off[self._tail_kf] = o + len(aps)
         self.keyframes += 1
@@ -77,10 +84,7 @@ class PostingStore:
         m = int(self._tail_off[self._tail_kf])
         aps = self._tail_ap[:m]
         order = np.argsort(aps, kind="stable")  # AP-major, ids ascending within an AP
-        first = self._blocks * BLOCK
-        ids = np.repeat(
-            np.arange(first, first + self._tail_kf, dtype=np.int32), np.diff(self._tail_off)
-        )
+        ids = np.repeat(np.arange(self._tail_kf, dtype=np.uint8), np.diff(self._tail_off))
         self._ids = _grow(self._ids, self._n + m)
         self._rssi = _grow(self._rssi, self._n + m)
         self._ids[self._n : self._n + m] = ids[order]
@@ -155,21 +159,25 @@ def _accumulate(
 ) -> int:  # pragma: no cover - compiled; its results are tested against the literal search
     touched = 0
     nq = q_ap.shape[0]
+    # unsigned indices in the inner loops: numba then skips the negative-index wraparound
+    # on every access (a quarter of the pass)
+    last = np.uint64(max_id)
     for b in range(blocks):
         if b * BLOCK > max_id:
             return touched
         row = base[b]
+        first = np.uint64(b * BLOCK)
         clipped = (b + 1) * BLOCK - 1 > max_id  # only the last block may reach past max_id
         for p in range(nq):
             a = q_ap[p]
             if a >= naps[b]:
                 continue
             r = q_rssi[p]
-            lo, hi = ptr[row + a], ptr[row + a + 1]
+            lo, hi = np.uint64(ptr[row + a]), np.uint64(ptr[row + a + 1])
             if clipped:
                 for k in range(lo, hi):
-                    i = ids[k]
-                    if i > max_id:
+                    i = first + np.uint64(ids[k])
+                    if i > last:
                         break
                     d = rssi[k] - r
                     h[i] += 1
@@ -177,16 +185,16 @@ def _accumulate(
                     touched += 1
             else:
                 for k in range(lo, hi):
-                    i = ids[k]
+                    i = first + np.uint64(ids[k])
                     d = rssi[k] - r
                     h[i] += 1
                     s[i] += d * d
-                touched += hi - lo
+                touched += ptr[row + a + 1] - ptr[row + a]
     scratch = np.zeros(nq)
-    first = blocks * BLOCK
+    tail_first = blocks * BLOCK
     for t in range(tail_kf):
-        i = first + t
-        if i > max_id:
+        j = tail_first + t
+        if j > max_id:
             break
         found = 0
         for k in range(tail_off[t], tail_off[t + 1]):
@@ -203,7 +211,7 @@ def _accumulate(
             for p in range(nq):
                 acc += scratch[p]
                 scratch[p] = 0.0
-            h[i] = found
-            s[i] = acc
+            h[j] = found
+            s[j] = acc
             touched += found
     return touched

@@ -79,9 +79,11 @@ class SimilarityModel:
         return similarity_from_stats(h, sumsq, li, lj, self.sigma, self.formula)
 
     def pair(self, a: Fingerprint, b: Fingerprint) -> float:
-        _, ia, ib = np.intersect1d(
-            np.asarray(a.bssids), np.asarray(b.bssids), assume_unique=True, return_indices=True
-        )
+        # common APs in a's (sorted) order, by a dict lookup: np.intersect1d on the BSSID
+        # strings sorted ~260 of them per call and was the detector's slowest small step
+        pos = {bssid: k for k, bssid in enumerate(b.bssids)}
+        ia = [k for k, bssid in enumerate(a.bssids) if bssid in pos]
+        ib = [pos[a.bssids[k]] for k in ia]
         d = a.rssi[ia] - b.rssi[ib]
         return float(self.from_stats(len(ia), float(d @ d), len(a), len(b)))
 
