@@ -31,9 +31,10 @@ from __future__ import annotations
 import re
 
 from wifi_loop_closure.core.params import default_of
-from wifi_loop_closure.core.types import AccessPointReading
-from wifi_loop_closure.scanner.bounds import MAX_AGE_S, frequency_ok, rssi_ok, ssid_text
-from wifi_loop_closure.scanner.result import IW, ScanResult, dedupe_readings
+from wifi_loop_closure.scanner.bss_blocks import Block, output_lines, readings, unescape_ssid
+from wifi_loop_closure.scanner.result import IW, ScanResult
+
+__all__ = ["parse_iw_scan", "unescape_ssid"]
 
 _BSS = re.compile(
     r"^BSS\s+([0-9A-Fa-f]{2}(?::[0-9A-Fa-f]{2}){5})\s*(?:\(on\s+[^)]*\))?"
@@ -45,31 +46,13 @@ _SIGNAL_DBM = re.compile(r"^signal:\s*(-?\d{1,9}(?:\.\d{1,9})?)\s*dBm\s*$")
 _SIGNAL_UNSPEC = re.compile(r"^signal:\s*\d{1,9}/100\s*$")
 _SEEN_MS = re.compile(r"^last seen:\s*(\d{1,15})\s*ms ago\s*$")
 _SEEN_BOOTTIME = re.compile(r"^last seen:\s*(\d{1,15}(?:\.\d{1,9})?)s\s*\[boottime\]\s*$")
-_ESCAPE = re.compile(r"\\x([0-9A-Fa-f]{2})")
 
 
-class _Block:
+class _Block(Block):
     def __init__(self, bssid: str):
-        self.bssid = bssid.lower()
+        super().__init__(bssid)
         self.freq = 0
-        self.signal: float | None = None
-        self.signal_unspec = False
-        self.bad_field: str | None = None
-        self.ms_ago: int | None = None
         self.boottime_s: float | None = None
-        self.ssid: str | None = None
-
-
-def unescape_ssid(text: str) -> str | None:
-    """iw's escaped SSID text -> the name ('' for a hidden network, None if over 32 bytes)."""
-    raw = bytearray()
-    pos = 0
-    for m in _ESCAPE.finditer(text):
-        raw += text[pos : m.start()].encode("utf-8")
-        raw.append(int(m.group(1), 16))
-        pos = m.end()
-    raw += text[pos:].encode("utf-8")
-    return ssid_text(bytes(raw))
 
 
 def parse_iw_scan(
@@ -84,19 +67,8 @@ def parse_iw_scan(
     `stamp`: epoch s the scan describes (the caller knows it; iw does not print it).
     `boottime_now`: CLOCK_BOOTTIME (s) when the output was produced, for boottime ages.
     """
-    if isinstance(text, bytes):
-        text = text.decode("utf-8", "replace")
-    else:  # lone surrogates (a str from surrogateescape or worse) become U+FFFD
-        text = text.encode("utf-8", "surrogatepass").decode("utf-8", "replace")
     result = ScanResult(source=IW, stamp=stamp)
-    lines = text.split("\n")
-    if not text.endswith("\n"):
-        last = lines.pop()
-        if last.strip():
-            # iw ends every line with \n; a line without one was cut (killed, timed out).
-            result.count("truncated_line")
-            result.complete = False
-
+    lines = output_lines(text, result)
     blocks: list[_Block] = []
     current: _Block | None = None
     in_bad_block = False
@@ -127,33 +99,14 @@ def parse_iw_scan(
             continue  # nested detail of an information element
         _read_field(current, line[1:])
 
-    readings: list[AccessPointReading] = []
-    for b in blocks:
-        if b.bad_field is not None:
-            result.count(b.bad_field)
-            continue
-        if b.signal is None:
-            result.count("signal_not_dbm" if b.signal_unspec else "missing_signal")
-            continue
-        if not rssi_ok(b.signal):
-            result.count("signal_out_of_range")
-            continue
-        if not frequency_ok(b.freq):
-            result.count("freq_out_of_range")
-            continue
-        age = -1.0
+    def age(b: _Block) -> float:
         if b.ms_ago is not None:
-            age = b.ms_ago / 1000.0
-        elif b.boottime_s is not None and boottime_now is not None:
-            age = max(boottime_now - b.boottime_s, 0.0)
-        if age > MAX_AGE_S:
-            result.count("bad_last_seen")
-            continue
-        if max_age_s is not None and age > max_age_s:
-            result.count("stale")
-            continue
-        readings.append(AccessPointReading(b.bssid, b.signal, b.ssid or "", b.freq, age))
-    result.readings = dedupe_readings(readings, result)
+            return b.ms_ago / 1000.0
+        if b.boottime_s is not None and boottime_now is not None:
+            return max(boottime_now - b.boottime_s, 0.0)
+        return -1.0
+
+    result.readings = readings(blocks, result, max_age_s, lambda b: b.freq, age)
     return result
 
 
@@ -179,7 +132,7 @@ def _read_field(block: _Block, field: str) -> None:
         if m:
             block.signal = float(m.group(1))
         elif _SIGNAL_UNSPEC.match(field):
-            block.signal_unspec = True
+            block.signal_not_dbm = True
         else:
             block.bad_field = "bad_signal"
         return

@@ -31,10 +31,12 @@ from __future__ import annotations
 import re
 
 from wifi_loop_closure.core.params import default_of
-from wifi_loop_closure.core.types import AccessPointReading
-from wifi_loop_closure.scanner.bounds import MAX_AGE_S, frequency_ok, rssi_ok, ssid_text
+from wifi_loop_closure.scanner.bss_blocks import Block, output_lines, readings, unescape_ssid
 from wifi_loop_closure.scanner.frequency import channel_to_frequency_mhz
-from wifi_loop_closure.scanner.result import IWLIST, ScanResult, dedupe_readings
+from wifi_loop_closure.scanner.result import IWLIST, ScanResult
+
+# iwlist escapes an ESSID as iw escapes an SSID (iw_essid_escape: \xNN)
+unescape_essid = unescape_ssid
 
 _IFACE = re.compile(
     r"^(\S{1,16})\s+(Scan completed :|No scan results|Interface doesn't support "
@@ -47,32 +49,14 @@ _SIGNAL_DBM = re.compile(r"Signal level[:=](-?\d{1,9}(?:\.\d{1,9})?) ?dBm")
 _SIGNAL_OTHER = re.compile(r"Signal level[:=]")
 _ESSID = re.compile(r'^ESSID:"(.*)"(?: \[\d{1,4}\])?$')
 _LAST_BEACON = re.compile(r"^Extra: ?Last beacon: ?(\d{1,15}) ?ms ago$")
-_ESCAPE = re.compile(r"\\x([0-9A-Fa-f]{2})")
 _SCALE = {"GHz": 1000.0, "MHz": 1.0, "kHz": 0.001}
 
 
-class _Cell:
+class _Cell(Block):
     def __init__(self, bssid: str):
-        self.bssid = bssid.lower()
+        super().__init__(bssid)
         self.freq: int | None = None
         self.channel: int | None = None
-        self.signal: float | None = None
-        self.signal_not_dbm = False
-        self.ms_ago: int | None = None
-        self.ssid: str | None = None
-        self.bad_field: str | None = None
-
-
-def unescape_essid(text: str) -> str | None:
-    """iwlist's escaped ESSID -> the name ('' if hidden, None if over 32 bytes)."""
-    raw = bytearray()
-    pos = 0
-    for m in _ESCAPE.finditer(text):
-        raw += text[pos : m.start()].encode("utf-8")
-        raw.append(int(m.group(1), 16))
-        pos = m.end()
-    raw += text[pos:].encode("utf-8")
-    return ssid_text(bytes(raw))
 
 
 def parse_iwlist_scan(
@@ -82,16 +66,8 @@ def parse_iwlist_scan(
     max_age_s: float | None = default_of("fingerprint.max_age_s"),
 ) -> ScanResult:
     """The cells of iwlist scan output as a ScanResult (see the module doc)."""
-    if isinstance(text, bytes):
-        text = text.decode("utf-8", "replace")
-    else:  # lone surrogates become U+FFFD
-        text = text.encode("utf-8", "surrogatepass").decode("utf-8", "replace")
     result = ScanResult(source=IWLIST, stamp=stamp)
-    lines = text.split("\n")
-    if not text.endswith("\n"):
-        if lines.pop().strip():
-            result.count("truncated_line")  # iwlist ends every line with \n: this one was cut
-            result.complete = False
+    lines = output_lines(text, result)
 
     cells: list[_Cell] = []
     current: _Cell | None = None
@@ -118,34 +94,15 @@ def parse_iwlist_scan(
             continue
         _read_field(current, field)
 
-    readings: list[AccessPointReading] = []
-    for c in cells:
-        if c.bad_field is not None:
-            result.count(c.bad_field)
-            continue
-        if c.signal is None:
-            result.count("signal_not_dbm" if c.signal_not_dbm else "missing_signal")
-            continue
-        if not rssi_ok(c.signal):
-            result.count("signal_out_of_range")
-            continue
-        freq = (
-            c.freq
-            if c.freq is not None
-            else (channel_to_frequency_mhz(c.channel) if c.channel is not None else 0)
-        )
-        if not frequency_ok(freq):
-            result.count("freq_out_of_range")
-            continue
-        age = c.ms_ago / 1000.0 if c.ms_ago is not None else -1.0
-        if age > MAX_AGE_S:
-            result.count("bad_last_seen")
-            continue
-        if max_age_s is not None and age > max_age_s:
-            result.count("stale")
-            continue
-        readings.append(AccessPointReading(c.bssid, c.signal, c.ssid or "", freq, age))
-    result.readings = dedupe_readings(readings, result)
+    def frequency(c: _Cell) -> int:
+        if c.freq is not None:
+            return c.freq
+        return channel_to_frequency_mhz(c.channel) if c.channel is not None else 0
+
+    def age(c: _Cell) -> float:
+        return c.ms_ago / 1000.0 if c.ms_ago is not None else -1.0
+
+    result.readings = readings(cells, result, max_age_s, frequency, age)
     return result
 
 
@@ -175,7 +132,7 @@ def _read_field(cell: _Cell, field: str) -> None:
             cell.ssid = ""
             return
         m = _ESSID.match(field)
-        name = unescape_essid(m.group(1)) if m else None
+        name = unescape_ssid(m.group(1)) if m else None
         if name is None:
             cell.bad_field = "bad_ssid"
         else:
