@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wifi_loop_closure.core.alignment import fit_rigid_2d
+from wifi_loop_closure.core.alignment import fit_rigid_2d, fit_rigid_2d_unchecked
 
 angles = st.floats(-math.pi + 1e-6, math.pi - 1e-6)
 offsets = st.floats(-500.0, 500.0)
@@ -61,3 +61,16 @@ def test_bad_input():
         fit_rigid_2d(np.zeros((3, 2)), np.zeros((4, 2)))
     with pytest.raises(ValueError):
         fit_rigid_2d(np.zeros((3, 2)), np.zeros((3, 2)), np.zeros(3))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 30))
+def test_unchecked_fit_equals_checked_fit(seed, n):
+    # the verification's fast path skips only the input checks: the same numbers, exactly
+    rng = np.random.default_rng(seed)
+    src, dst, w = rng.normal(size=(n, 2)) * 10, rng.normal(size=(n, 2)) * 10, rng.random(n) + 0.1
+    a, b = fit_rigid_2d(src, dst, w), fit_rigid_2d_unchecked(src, dst, w)
+    assert a.angle == b.angle
+    for x, y in [(a.translation, b.translation), (a.residuals, b.residuals)]:
+        assert np.array_equal(x, y)
+    assert np.array_equal(a.residuals, np.linalg.norm(a.apply(src) - dst, axis=1))

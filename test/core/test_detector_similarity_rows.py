@@ -75,3 +75,60 @@ def test_verification_same_with_cached_rows():
         b = verifier.verify(kfs, i, j, 0.5, window_matrix=det._window_matrix)
         assert (a.accepted, a.reason, a.matched_pairs) == (b.accepted, b.reason, b.matched_pairs)
         assert a.mean_residual_m == pytest.approx(b.mean_residual_m, rel=1e-9, nan_ok=True)
+
+
+def test_window_block_slices_equal_direct_gathers():
+    # One keyframe j's candidates share window j: the detector gathers its rows once over
+    # the span of their windows i; every slice must equal the direct gather, bit for bit,
+    # including windows clipped at the start and a window i outside the block (fallback).
+    kfs = random_keyframes(90, seed=7)
+    det = LoopClosureDetector()
+    for kf in kfs:
+        det.add_keyframe(kf)
+    w = det.verifier.window_size
+    win_j = window(70, w, len(kfs))
+    ids = np.array([3, 20, 41, 45])
+    block = det._window_block(ids)
+    for i in [*ids.tolist(), 60]:
+        win_i = window(i, w, len(kfs))
+        win_i = range(win_i.start, min(win_i.stop, win_j.start))
+        got, want = block(win_i, win_j), det._window_matrix(win_i, win_j)
+        assert got.shape == want.shape
+        assert np.array_equal(got, want)
+
+
+def test_verification_same_with_kept_positions():
+    # The detector hands the verifier its odometry positions by id instead of the keyframes'
+    # poses being gathered per candidate: the same closure, to the last bit.
+    kfs = [
+        Keyframe(
+            k.id,
+            k.stamp,
+            Pose2(float(k.id), 0.3 * np.sin(k.id / 5.0), 0.1),
+            2.0 * k.id,
+            k.fingerprint,
+        )
+        for k in random_keyframes(80, seed=5)
+    ]
+    verifier = SequenceVerifier(Config(), SimilarityModel())
+    verifier.min_pairs = 3
+    verifier.min_mean_match_sim = 0.0
+    verifier.max_residual = 1e9
+    verifier.min_spread = 0.0
+    verifier.forward_backward = False
+    verifier.max_yaw_sigma = 1e9
+    xy = np.array([[k.pose.x, k.pose.y] for k in kfs])
+    accepted = 0
+    for i, j in [(5, 60), (10, 70), (30, 75), (0, 79)]:
+        a = verifier.verify(kfs, i, j, 0.5)
+        b = verifier.verify(kfs, i, j, 0.5, positions=xy)
+        assert (a.accepted, a.reason, a.matched_pairs) == (b.accepted, b.reason, b.matched_pairs)
+        if a.accepted:
+            accepted += 1
+            ca, cb = a.closure, b.closure
+            assert (ca.dx, ca.dy, ca.dyaw) == (cb.dx, cb.dy, cb.dyaw)
+            assert np.array_equal(ca.covariance, cb.covariance)
+        # positions that differ must change the result: the argument is really used
+        c = verifier.verify(kfs, i, j, 0.5, positions=xy * 1.5)
+        assert a.mean_residual_m != c.mean_residual_m or not a.accepted
+    assert accepted >= 2

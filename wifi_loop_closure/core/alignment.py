@@ -44,6 +44,13 @@ def fit_rigid_2d(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = 
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
     if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
         raise ValueError("weights must be n finite non-negative values with a positive sum")
+    return fit_rigid_2d_unchecked(src, dst, w)
+
+
+def fit_rigid_2d_unchecked(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> RigidFit:
+    """`fit_rigid_2d` for inputs known to be valid: float (n, 2) arrays, n >= 2, weights
+    (n,) finite, non-negative, with a positive sum. The verification's refit loop calls it
+    many times per candidate, where the checks cost as much as the fit."""
     w = w / w.sum()
     cs = w @ src
     cd = w @ dst
@@ -57,5 +64,6 @@ def fit_rigid_2d(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = 
     c, s = math.cos(angle), math.sin(angle)
     rot = np.array([[c, -s], [s, c]])
     t = cd - rot @ cs
-    res = np.linalg.norm(src @ rot.T + t - dst, axis=1)
+    d = src @ rot.T + t - dst
+    res = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm(d, axis=1), without its overhead
     return RigidFit(angle, t, res, cs, cd)

@@ -213,6 +213,7 @@ class LoopClosureDetector:
         for kf in wmap.keyframes:
             self._begin(kf)
             self.index.add(kf.id, kf.travelled_distance_m + self._travel_offset, kf.fingerprint)
+            self._remember_xy(kf)
             self.keyframes.append(kf)
             self.best_similarity.append(0.0)
         self.map_keyframes = len(wmap.keyframes)
@@ -302,9 +303,7 @@ class LoopClosureDetector:
         """Near/far similarity statistics of the new keyframe (core/thresholds.py). Near:
         the previous keyframe of the same session; far: eligible keyframes of this session
         more than adaptive_far_m away in odometry (other sessions' odometry frames differ)."""
-        if kf.id >= len(self._xy):
-            self._xy = np.resize(self._xy, (2 * kf.id + 2, 2))
-        self._xy[kf.id] = (kf.pose.x, kf.pose.y)
+        self._remember_xy(kf)
         near = step = None
         span = self.session_span(kf.id) if self.keyframes else range(kf.id, kf.id)
         if kf.id > 0 and kf.id - 1 in span:
@@ -322,6 +321,13 @@ class LoopClosureDetector:
             far_sims = vals[vals > 0]
         self.thresholds.observe(kf.num_access_points, step, near, far_sims, far_n)
 
+    def _remember_xy(self, kf: Keyframe) -> None:
+        """Odometry position by id: far pairs here, verification windows (no per-candidate
+        gathering from the keyframes)."""
+        if kf.id >= len(self._xy):
+            self._xy = np.resize(self._xy, (2 * kf.id + 2, 2))
+        self._xy[kf.id] = (kf.pose.x, kf.pose.y)
+
     def threshold_report(self) -> dict[str, float | int | str]:
         """What the run chose for its similarity thresholds, and why (core/thresholds.py)."""
         return self.thresholds.report()
@@ -333,15 +339,17 @@ class LoopClosureDetector:
     def _verify_upto(self, frontier: float) -> list[LoopClosure]:
         for j in sorted(j for j in self._pending if j <= frontier):
             ids, sims = self._pending.pop(j)
+            block = self._window_block(ids)
             for i, s in zip(ids.tolist(), sims.tolist()):
                 v = self.verifier.verify(
                     self.keyframes,
                     i,
                     j,
                     s,
-                    window_matrix=self._window_matrix,
+                    window_matrix=block,
                     span_i=self.session_span(i),
                     span_j=self.session_span(j),
+                    positions=self._xy,
                 )
                 if v.accepted:
                     assert v.closure is not None  # an accepted verification carries it
@@ -368,6 +376,24 @@ class LoopClosureDetector:
     def _window_matrix(self, win_i: range, win_j: range) -> np.ndarray:
         """sims[a, b] = sim(win_i[a], win_j[b]); needs win_i.stop <= win_j.start."""
         return np.stack([self._row(b)[win_i.start : win_i.stop] for b in win_j], axis=1)
+
+    def _window_block(self, ids: np.ndarray) -> Callable[[range, range], np.ndarray]:
+        """`_window_matrix` for the candidates `ids` of one keyframe j: they share window j
+        and their windows i overlap, so the rows of window j are gathered once over the
+        span of all their windows i and each candidate's matrix is a slice of that."""
+        half, w = self.verifier.window_size // 2, self.verifier.window_size
+        lo, hi = max(int(ids.min()) - half, 0), int(ids.max()) - half + w
+        cache: dict[range, np.ndarray] = {}
+
+        def matrix(win_i: range, win_j: range) -> np.ndarray:
+            stop = min(hi, win_j.start)
+            if not (lo <= win_i.start and win_i.stop <= stop):
+                return self._window_matrix(win_i, win_j)
+            if win_j not in cache:
+                cache[win_j] = self._window_matrix(range(lo, stop), win_j)
+            return cache[win_j][win_i.start - lo : win_i.stop - lo]
+
+        return matrix
 
     def _drop_rows(self) -> None:
         """Forget rows no window j can include any more (pending or future candidates)."""

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .alignment import RigidFit, fit_rigid_2d
+from .alignment import RigidFit, fit_rigid_2d_unchecked
 from .params import VerificationParams
 from .planar import wrap_angle
 from .similarity import Encoded, SimilarityModel
@@ -49,6 +49,12 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(
         [a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])]
     )
+
+
+def _compose(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """`compose` on plain floats (the same operations, without array overhead)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
 
 
 def inverse(a: np.ndarray) -> np.ndarray:
@@ -132,6 +138,7 @@ class SequenceVerifier:
         window_matrix: Callable[[range, range], np.ndarray] | None = None,
         span_i: range | None = None,
         span_j: range | None = None,
+        positions: np.ndarray | None = None,
     ) -> Verification:
         """Verify candidate (i, j) against the keyframes known now (windows clip at the end).
 
@@ -139,6 +146,7 @@ class SequenceVerifier:
         detector's similarity rows). Else `encoded`/`vocab_size`: fingerprints pre-encoded by
         a `Vocabulary`; without either the window fingerprints are encoded here.
         `span_i`/`span_j`: the ids of i's and j's sessions; windows are clipped to them.
+        `positions`: (>= n, 2) odometry x, y by keyframe id, when the caller keeps them.
         """
         n = len(keyframes)
         win_j = _clip(window(j, self.window_size, n), span_j)
@@ -156,8 +164,11 @@ class SequenceVerifier:
             sims = self.similarity.matrix_encoded(
                 [encoded[a] for a in win_i], [encoded[b] for b in win_j], vocab_size
             )
-        pi = np.array([[keyframes[a].pose.x, keyframes[a].pose.y] for a in win_i])
-        pj = np.array([[keyframes[b].pose.x, keyframes[b].pose.y] for b in win_j])
+        if positions is not None:
+            pi, pj = positions[win_i.start : win_i.stop], positions[win_j.start : win_j.stop]
+        else:
+            pi = np.array([[keyframes[a].pose.x, keyframes[a].pose.y] for a in win_i])
+            pj = np.array([[keyframes[b].pose.x, keyframes[b].pose.y] for b in win_j])
         sims = np.where(sims >= self.min_node_sim, sims, 0.0)  # weak (or zero): unused
 
         fwd = self._align(sims, pi, pj)  # T_ij: window j's odometry frame -> window i's
@@ -213,7 +224,7 @@ class SequenceVerifier:
         p = dst_xy[has]
         if float(w.mean()) < self.min_mean_match_sim:
             return _Alignment(WEAK_MATCHES, m=m)
-        fit = fit_rigid_2d(q, p, w)
+        fit = fit_rigid_2d_unchecked(q, p, w)
         if self.inlier_residual > 0:
             # drop the worst pair and refit while it is off by more than the limit: one at a
             # time, because a fit pulled by several outliers misjudges the inliers too
@@ -222,7 +233,7 @@ class SequenceVerifier:
                     return _Alignment(TOO_FEW_PAIRS, fit=fit, m=len(q) - 1)
                 keep = np.arange(len(q)) != int(np.argmax(fit.residuals))
                 q, p, w = q[keep], p[keep], w[keep]
-                fit = fit_rigid_2d(q, p, w)
+                fit = fit_rigid_2d_unchecked(q, p, w)
         m = len(q)
         if min_path > 0 and _path_length(p) < min_path:
             return _Alignment(TOO_FEW_PAIRS, fit=fit, m=m)
@@ -274,14 +285,16 @@ class SequenceVerifier:
         mean_res: float,
         spacing_m: float,
     ) -> LoopClosure:
-        inv_i, pose_j = inverse(kf_i.pose.as_array()), kf_j.pose.as_array()
-        sc = fit.src_centroid
+        inv_i = tuple(float(v) for v in inverse(kf_i.pose.as_array()))
+        pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
+        sc0, sc1 = float(fit.src_centroid[0]), float(fit.src_centroid[1])
 
         def relative(theta: float, c: np.ndarray) -> np.ndarray:
-            # T(x) = R(theta)(x - sc) + c: parameters whose errors are uncorrelated
+            # T(x) = R(theta)(x - sc) + c: parameters whose errors are uncorrelated. In
+            # floats: the numeric Jacobian calls this 7 times per candidate.
             ct, st = math.cos(theta), math.sin(theta)
-            t = c - np.array([ct * sc[0] - st * sc[1], st * sc[0] + ct * sc[1]])
-            return compose(inv_i, compose(np.array([t[0], t[1], theta]), pose_j))
+            t = (c[0] - (ct * sc0 - st * sc1), c[1] - (st * sc0 + ct * sc1), theta)
+            return np.array(_compose(inv_i, _compose(t, pose_j)))
 
         theta0, c0 = fit.angle, fit.dst_centroid
         rel = relative(theta0, c0)
@@ -379,5 +392,6 @@ def _path_length(track: np.ndarray) -> float:
 
 def _spacing(*tracks: np.ndarray) -> float:
     """Median odometry distance between consecutive keyframes over the given tracks (m)."""
-    steps = [np.linalg.norm(np.diff(t, axis=0), axis=1) for t in tracks if len(t) > 1]
+    diffs = [np.diff(t, axis=0) for t in tracks if len(t) > 1]
+    steps = [np.sqrt((d * d).sum(axis=1)) for d in diffs]  # np.linalg.norm(d, axis=1)
     return float(np.median(np.concatenate(steps))) if steps else 0.0
