@@ -110,7 +110,7 @@ def test_verification_same_with_kept_positions():
         )
         for k in random_keyframes(80, seed=5)
     ]
-    verifier = SequenceVerifier(Config(), SimilarityModel())
+    verifier = SequenceVerifier(Config().section("verification"), SimilarityModel())
     verifier.min_pairs = 3
     verifier.min_mean_match_sim = 0.0
     verifier.max_residual = 1e9
