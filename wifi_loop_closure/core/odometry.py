@@ -6,6 +6,7 @@ import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
+from .params import KeyframeParams
 from .planar import wrap_angle
 from .types import OdometrySample, Pose2
 
@@ -31,7 +32,11 @@ class OdometryBuffer:
     cumulative path length over all accepted samples (it survives trimming).
     """
 
-    def __init__(self, span_s: float = 60.0, max_gap_s: float = 1.0):
+    def __init__(
+        self,
+        span_s: float = KeyframeParams.odom_buffer_s,
+        max_gap_s: float = KeyframeParams.max_odom_gap_s,
+    ):
         self.span_s = float(span_s)
         self.max_gap_s = float(max_gap_s)
         self._t: list[float] = []
