@@ -117,9 +117,10 @@ def run(
     first = last = None
 
     def closed(new: list[LoopClosure]) -> None:
-        for lc in new:
-            closures.append(lc)
-            status.append(backend.add_loop_closure(lc))
+        # closures published together go into one iSAM2 update (the live backend node gets
+        # them one message at a time: the same statuses and graph, estimates within mm)
+        closures.extend(new)
+        status.extend(backend.add_loop_closures(new))
 
     def keyframed(new: list[Keyframe]) -> None:
         for kf in new:

@@ -21,7 +21,6 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from wifi_loop_closure.core.detector import similarity_matrix
 from wifi_loop_closure.core.graph_io import write_g2o
 from wifi_loop_closure.core.tum import write_tum
 from wifi_loop_closure.eval import plots
@@ -274,7 +273,7 @@ def write_plots(
         paths.append(
             plots.plot_similarity_matrix(
                 out / "similarity_matrix.png",
-                similarity_matrix(sub, cfg),
+                plots.pooled_similarity(sub, cfg),
                 title=f"{result.source}: fingerprint similarity{note}",
                 closures=edges / step,
                 closure_is_true=is_true,

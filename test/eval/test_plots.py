@@ -105,3 +105,22 @@ def test_similarity_overlays_and_error_over_time(tmp_path):
             np.r_[[False] * 60, True, [False] * 39],
         )
     )
+
+
+def test_pooled_similarity_equals_the_pooled_full_matrix():
+    """Band by band (issue 15 §5: memory) gives the image the full matrix gives."""
+    from wifi_loop_closure.core.detector import similarity_matrix
+    from wifi_loop_closure.core.fingerprint import Fingerprint
+
+    rng = np.random.default_rng(3)
+    aps = [f"aa:bb:cc:00:00:{i:02x}" for i in range(40)]
+    fps = []
+    for _ in range(157):
+        pick = np.sort(rng.choice(len(aps), size=12, replace=False))
+        fps.append(Fingerprint(0.0, tuple(aps[i] for i in pick), rng.uniform(-90, -30, size=12)))
+    full = similarity_matrix(fps)
+    for max_pixels, chunk in ((1200, 256), (40, 7), (23, 50)):
+        got = plots.pooled_similarity(fps, max_pixels=max_pixels, chunk_rows=chunk)
+        want, block = plots._pooled(full, max_pixels)
+        assert got.block == block and got.n == len(fps)
+        np.testing.assert_allclose(got.image, want, atol=1e-12)

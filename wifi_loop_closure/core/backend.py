@@ -27,6 +27,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import gtsam
@@ -149,10 +150,21 @@ class PoseGraphBackend:
         isam_params.setRelinearizeThreshold(self._p.relinearize_threshold)
         isam_params.relinearizeSkip = self._p.relinearize_skip  # no setter in gtsam 4.3.0
         self._isam = gtsam.ISAM2(isam_params)
+        # iterate() relinearises whatever moved, whatever relinearize_skip says: it exists to
+        # settle the map after a closure (the robust kernel's weights) or before a save.
+        self._settle = gtsam.ISAM2UpdateParams()
+        self._settle.force_relinearize = True
         self._graph = PoseGraph()
         self._travelled: dict[int, float] = {}
         self._last_id: int | None = None
+        # The latest keyframe's optimised pose, fetched from iSAM2 only when asked for
+        # (latest_correction, a new node after a closure): None = stale since the last update.
         self._latest_estimate: Pose2 | None = None
+        # The guess the next keyframe chains from: its predecessor's initial pose, which
+        # equals the estimate until a closure or relinearisation moves the chain (then the
+        # estimate is fetched again).
+        self._chain_pose: Pose2 | None = None
+        self._chain_fresh = False  # _chain_pose is still valid (no loop factor since)
         self._pairs: set[tuple[int, int]] = set()  # loop pairs added or pending, unordered
         self._pending: list[_Pending] = []
         self._robust = self._make_kernel()
@@ -163,6 +175,7 @@ class PoseGraphBackend:
         self._session_of: dict[int, int] = {}
         self._anchored: set[int] = set()  # sessions tied to the map frame
         self._floating: _Floating | None = None
+        self._batch: gtsam.NonlinearFactorGraph | None = None  # add_loop_closures collecting
         self._abandoned: dict[int, tuple[Pose2, float]] = {}  # never relocalised: odom pose
         self._priors: list[MapFactor] = []
         self.closures_in_graph: list[LoopClosure] = []  # what map_factors' loops came from
@@ -350,8 +363,10 @@ class PoseGraphBackend:
         self._est_id = last
         self._isam.update(graph, values)
         self.counters["isam_updates"] += 1
-        self._latest_estimate = _pose(self._isam.calculateEstimatePose2(last))
+        self._latest_estimate = None
+        self._chain_fresh = False
         self._extra_iterations()
+        latest = self._latest()
         try:
             marginal = np.asarray(self._isam.marginalCovariance(last), dtype=float)
         except RuntimeError:  # pragma: no cover - a singular system; keep the closure's
@@ -363,9 +378,9 @@ class PoseGraphBackend:
             last,
             fl.stamps[last],
             fl.travelled[last] - fl.travelled[first],
-            self._latest_estimate,
+            latest,
             marginal,
-            compose(self._latest_estimate, inverse(fl.poses[last])),
+            compose(latest, inverse(fl.poses[last])),
         )
         self.relocalisations.append(r)
         self.counters["relocalisations"] += 1
@@ -423,7 +438,7 @@ class PoseGraphBackend:
         else:
             prev = self._est_id
             # a chained node follows one already in iSAM2
-            assert prev is not None and odom_cov is not None and self._latest_estimate is not None
+            assert prev is not None and odom_cov is not None
             if rel is None:
                 rel = between(self._graph.poses[prev], pose)
             graph.add(
@@ -433,9 +448,15 @@ class PoseGraphBackend:
             )
             self._graph.odometry.append(Edge(prev, kid, rel, odom_cov))
             # Start from the corrected chain, not raw odometry: after a loop closure the raw
-            # pose can be metres off and would force needless relinearisation.
-            initial = compose(self._latest_estimate, rel)
+            # pose can be metres off and would force needless relinearisation. Between
+            # closures the chained guess is the estimate (an odometry factor alone does not
+            # move the newest pose), so iSAM2 is asked only after a closure.
+            if not self._chain_fresh or self._chain_pose is None:
+                self._chain_pose = self._latest()
+            initial = compose(self._chain_pose, rel)
         values.insert(kid, _gtsam_pose(initial))
+        self._chain_pose = initial
+        self._chain_fresh = True
         self._graph.poses[kid] = pose
         self._graph.stamps[kid] = stamp
         self._travelled[kid] = travelled
@@ -447,6 +468,28 @@ class PoseGraphBackend:
         return graph, values
 
     # ------------------------------------------------------------------ loop closures
+    def add_loop_closures(self, closures: Sequence[LoopClosure]) -> list[str]:
+        """Several closures that arrive together (what one keyframe's detection published)
+        in one iSAM2 update, plus backend.loop_extra_iterations: the same statuses and the
+        same graph as `add_loop_closure` one by one, at the cost of one closure. A closure
+        that relocalises a session first applies the ones before it."""
+        if len(closures) <= 1:
+            return [self.add_loop_closure(lc) for lc in closures]
+        self._batch = gtsam.NonlinearFactorGraph()
+        try:
+            statuses = [self.add_loop_closure(lc) for lc in closures]
+        finally:
+            self._flush_batch()
+        return statuses
+
+    def _flush_batch(self) -> None:
+        batch, self._batch = self._batch, None
+        if batch is not None and batch.size():
+            self._update(batch, gtsam.Values())
+            self._extra_iterations()
+            self.counters["loop_batches"] += 1
+            self.counters["loops_batched"] += batch.size()
+
     def add_loop_closure(self, lc: LoopClosure) -> str:
         """Add (or hold, or reject) a loop closure; returns its status, also counted."""
         status = self._add_loop_closure(lc)
@@ -504,8 +547,15 @@ class PoseGraphBackend:
             fl.loops.append(_Pending(lc, cov))
             return HELD
         if any(floating):
+            pending = self._batch is not None
+            self._flush_batch()  # relocalising reads the anchor's estimate: apply what came first
             self._relocalise(lc, cov)
+            if pending:
+                self._batch = gtsam.NonlinearFactorGraph()
             return RELOCALISED
+        if self._batch is not None:  # add_loop_closures: one update for all of them
+            self._add_loop_factor(self._batch, lc, cov)
+            return ADDED
         graph = gtsam.NonlinearFactorGraph()
         self._add_loop_factor(graph, lc, cov)
         self._update(graph, gtsam.Values())
@@ -529,6 +579,7 @@ class PoseGraphBackend:
             gauss if self._robust is None else gtsam.noiseModel.Robust.Create(self._robust, gauss)
         )
         graph.add(gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), noise))
+        self._chain_fresh = False  # the closure moves the chain: fetch the estimate next time
         self._graph.loops.append(Edge(lc.from_id, lc.to_id, rel, cov))
         self.closures_in_graph.append(lc)
 
@@ -569,11 +620,24 @@ class PoseGraphBackend:
         return None
 
     # ------------------------------------------------------------------ optimisation
-    def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+    def _update(
+        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, settle: bool = False
+    ) -> None:
         assert self._est_id is not None  # the graph has a keyframe
-        self._isam.update(graph, values)
+        if settle:
+            self._isam.update(graph, values, self._settle)
+        else:
+            self._isam.update(graph, values)
         self.counters["isam_updates"] += 1
-        self._latest_estimate = _pose(self._isam.calculateEstimatePose2(self._est_id))
+        self._latest_estimate = None  # fetched lazily (latest_estimate): most updates never ask
+
+    def _latest(self) -> Pose2:
+        """The latest keyframe's optimised pose (one iSAM2 back-substitution when stale)."""
+        assert self._est_id is not None  # the graph has a keyframe
+        if self._latest_estimate is None:
+            self._latest_estimate = _pose(self._isam.calculateEstimatePose2(self._est_id))
+            self.counters["estimates_fetched"] += 1
+        return self._latest_estimate
 
     def _extra_iterations(self) -> None:
         self.iterate(self._p.loop_extra_iterations)
@@ -583,7 +647,8 @@ class PoseGraphBackend:
         if self._est_id is None:
             return
         for _ in range(n):
-            self._update(gtsam.NonlinearFactorGraph(), gtsam.Values())
+            self._update(gtsam.NonlinearFactorGraph(), gtsam.Values(), settle=True)
+        self._chain_fresh = False  # relinearisation may have moved the chain
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -639,8 +704,7 @@ class PoseGraphBackend:
         while the current session has not relocalised (where it is in the map is unknown)."""
         if self._est_id is None or self._floating is not None:
             return Pose2(0.0, 0.0, 0.0)
-        assert self._latest_estimate is not None  # set with every iSAM2 update
-        return compose(self._latest_estimate, inverse(self._graph.poses[self._est_id]))
+        return compose(self._latest(), inverse(self._graph.poses[self._est_id]))
 
     def corrected_pose(self, odom_pose: Pose2) -> Pose2:
         """An odometry pose (newer than the latest keyframe) in the map frame."""

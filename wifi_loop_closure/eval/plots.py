@@ -9,6 +9,8 @@ such as the unrecorded gap between two dataset traces) are never joined by a lin
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,9 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from scipy import sparse
 
+from wifi_loop_closure.core.fingerprint import Fingerprint
+from wifi_loop_closure.core.params import Config
+from wifi_loop_closure.core.similarity import SimilarityModel, Vocabulary
 from wifi_loop_closure.eval.params import EvaluationParams
 
 TRUE_COLOR, FALSE_COLOR, UNKNOWN_COLOR = "#2ca02c", "#d62728", "#ff7f0e"
@@ -179,6 +184,44 @@ def _pooled(matrix, max_pixels: int) -> tuple[np.ndarray, int]:
     return dense.reshape(m, block, m, block).max(axis=(1, 3)), block
 
 
+@dataclass(frozen=True)
+class PooledMatrix:
+    """A square n x n matrix already block-max pooled into `image` (blocks of `block`)."""
+
+    image: np.ndarray
+    block: int
+    n: int
+
+
+def pooled_similarity(
+    fingerprints: Sequence[Fingerprint],
+    cfg: Config | None = None,
+    max_pixels: int = MAX_MATRIX_PIXELS,
+    chunk_rows: int = 256,
+) -> PooledMatrix:
+    """The fingerprints' pairwise similarity matrix, block-max pooled as `plot_similarity_matrix`
+    shows it, computed a band of rows at a time: memory grows with n x chunk_rows, not n^2
+    (the full matrix at 4 000 keyframes took ~880 MB with its temporaries)."""
+    n = len(fingerprints)
+    block = max(1, int(np.ceil(n / max_pixels)))
+    m = -(-n // block)
+    model = SimilarityModel((cfg or Config()).section("similarity"))
+    vocab = Vocabulary()
+    enc = [vocab.encode(f) for f in fingerprints]
+    img = np.zeros((m, m))
+    step = block * max(1, chunk_rows // block)  # bands aligned with the pooling blocks
+    pad = m * block - n
+    for start in range(0, n, step):
+        band = model.matrix_encoded(enc[start : start + step], enc, len(vocab))
+        band = np.nan_to_num(band, nan=0.0)
+        rows = band.shape[0]
+        full = -(-rows // block) * block
+        band = np.pad(band, ((0, full - rows), (0, pad)))
+        r0 = start // block
+        img[r0 : r0 + full // block] = band.reshape(full // block, block, m, block).max(axis=(1, 3))
+    return PooledMatrix(img, block, n)
+
+
 def plot_similarity_matrix(
     out_png: str | Path,
     similarity,
@@ -191,11 +234,15 @@ def plot_similarity_matrix(
     the lower triangle (row = the later keyframe), the ground-truth revisit pairs
     (`revisits` (K, 2) earlier, later) as small cyan dots and the accepted closures
     (`closures` (M, 2) from, to) as rings, green/red when `closure_is_true` says true/false,
-    orange when unknown. Pair coordinates are in matrix index units."""
-    if similarity.ndim != 2 or similarity.shape[0] != similarity.shape[1]:
-        raise ValueError(f"similarity must be a square matrix, got shape {similarity.shape}")
-    img, block = _pooled(similarity, MAX_MATRIX_PIXELS)
-    n = similarity.shape[0]
+    orange when unknown. Pair coordinates are in matrix index units. `similarity` may also
+    be a `PooledMatrix` (`pooled_similarity`), which long runs use to bound memory."""
+    if isinstance(similarity, PooledMatrix):
+        img, block, n = similarity.image, similarity.block, similarity.n
+    else:
+        if similarity.ndim != 2 or similarity.shape[0] != similarity.shape[1]:
+            raise ValueError(f"similarity must be a square matrix, got shape {similarity.shape}")
+        img, block = _pooled(similarity, MAX_MATRIX_PIXELS)
+        n = similarity.shape[0]
     fig = Figure(figsize=(6.6, 5.6))
     ax = fig.add_subplot(1, 1, 1)
     im = ax.imshow(
