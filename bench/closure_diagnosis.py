@@ -1,0 +1,118 @@
+"""Per closure, why a session is made worse (issue 10 §3): errors against ground truth, the
+published sigmas and NEES, the odometry's own uncertainty between the two keyframes, and the
+ATE without the closure (leave-one-out re-solve). wifi_loop_closure/eval/closure_diagnosis.py
+says how each figure is made.
+
+    python bench/closure_diagnosis.py --datasets ipin,ms_ilc [--sessions t26] [--all]
+
+Sessions as in bench/real_data.py, default parameters; by default only the sessions the
+closures made worse are listed (`--all`: every session with a closure). Writes
+OUT/closure_diagnosis.json and .md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import real_data as rd
+
+
+def diagnose_session(s: rd.Session) -> dict:
+    from wifi_loop_closure import pipeline, results
+    from wifi_loop_closure.eval.closure_diagnosis import diagnose
+
+    cfg = rd.default_config()
+    result = pipeline.run(rd.open_loader(s), cfg, progress=False)
+    gt_kf = results.ground_truth_at_keyframes(result)
+    summary, ev = results.evaluate(result, gt_kf)
+    row: dict = {
+        "dataset": s.dataset,
+        "session": s.label,
+        "closures": len(result.closures),
+        "ate_odometry_m": summary.get("ate_odometry_m"),
+        "ate_optimized_m": summary.get("ate_optimized_m"),
+        "rows": [],
+    }
+    if ev is None or not result.closures:
+        return row
+    session, rows = diagnose(
+        cfg,
+        result.keyframes,
+        result.closures,
+        ev.is_true,
+        ev.position_error_m,
+        ev.yaw_error_rad,
+        result.gt_stamps,
+        result.gt_poses,
+    )
+    row["ate_all_resolved_m"] = session["ate_all_m"]
+    row["rows"] = [r.as_dict() for r in rows]
+    return row
+
+
+def markdown(sessions: list[dict]) -> str:
+    head = (
+        "| session | closure | true | pos err (m) | yaw err (°) | σxy (m) | σyaw (°) | NEES xy "
+        "| odometry σxy (m) | odometry σyaw (°) | ATE all → without (m) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for s in sessions:
+        name = f"{s['dataset']}:{s['session']} (odometry {s['ate_odometry_m']:.2f} m)"
+        for r in s["rows"]:
+            lines.append(
+                f"| {name} | {r['from_id']}→{r['to_id']} | {'yes' if r['is_true'] else 'no'} "
+                f"| {r['position_error_m']:.2f} | {r['yaw_error_deg']:.1f} | {r['sigma_xy_m']:.2f} "
+                f"| {r['sigma_yaw_deg']:.1f} | {r['nees_xy']:.1f} | {r['odometry_sigma_xy_m']:.2f} "
+                f"| {r['odometry_sigma_yaw_deg']:.1f} "
+                f"| {s['ate_all_resolved_m']:.2f} → {r['ate_without_m']:.2f} |"
+            )
+            name = ""
+    return head + "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--datasets", default="ipin,ms_ilc")
+    ap.add_argument("--sessions", default="")
+    ap.add_argument("--all", action="store_true", help="every session with a closure")
+    ap.add_argument("--out", type=Path, default=Path("bench/results/closure_diagnosis"))
+    ap.add_argument("--data", type=Path, default=Path("../shared/datasets"))
+    args = ap.parse_args(argv)
+    sessions = rd.plan(args.datasets.split(","), args.data)
+    if args.sessions:
+        sessions = rd.select(sessions, args.sessions.split(","))
+    started = time.perf_counter()
+    out = []
+    for s in sessions:
+        row = diagnose_session(s)
+        worse = rd.made_worse({**row, "loop_closures": row["closures"]})
+        if row["rows"] and (args.all or worse):
+            out.append(row)
+            print(
+                f"{s.dataset}:{s.label}: {row['closures']} closures, ATE "
+                f"{row['ate_odometry_m']:.2f} -> {row['ate_optimized_m']:.2f} m",
+                flush=True,
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = {
+        "command": " ".join(sys.argv),
+        "sessions": out,
+        "wall_time_s": time.perf_counter() - started,
+    }
+    (args.out / "closure_diagnosis.json").write_text(json.dumps(report, indent=1) + "\n")
+    md = markdown(out)
+    (args.out / "closure_diagnosis.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
