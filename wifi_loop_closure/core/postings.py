@@ -15,8 +15,11 @@ hence similarities and candidates, are the same to the last bit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import cache
+from typing import Any
+
 import numpy as np
-from numba import njit
 
 from .fingerprint import Fingerprint
 
@@ -38,6 +41,7 @@ class PostingStore:
     """Append-only postings of keyframes 0, 1, 2, ... with their fingerprints' APs and RSSI."""
 
     def __init__(self) -> None:
+        compiled_pass()
         self.vocab: dict[str, int] = {}  # BSSID -> AP id
         # sealed blocks: postings AP-major within each block, as (id - block's first id, rssi):
         # 1 + 4 bytes a posting while every RSSI so far is exactly a float32 (integer dBm
@@ -117,7 +121,7 @@ class PostingStore:
         q_rssi = np.array([r for _, r in known])
         q_pos = np.full(len(vocab), -1, dtype=np.int64)
         q_pos[q_ap] = np.arange(len(q_ap))
-        touched = _accumulate(
+        touched = compiled_pass()(
             q_ap,
             q_rssi,
             q_pos,
@@ -138,7 +142,24 @@ class PostingStore:
         return h, s, int(touched)
 
 
-@njit(cache=True, nogil=True)
+@cache
+def compiled_pass() -> Callable[..., Any]:
+    """The compiled `_accumulate`, for both RSSI layouts. Compiled (or, after the first run of
+    an install, loaded from numba's cache) once per process, when the first store is made:
+    a live node pays it at start, not at its first eligible keyframe; numba is imported only
+    then, so processes that never search (the CLI's help, the tools) do not load it."""
+    from numba import njit
+
+    kernel = njit(cache=True, nogil=True)(_accumulate)
+    for rssi_type in (np.float32, np.float64):
+        one, two = np.zeros(1, dtype=np.int64), np.zeros(2, dtype=np.int64)
+        kernel(
+            one, np.zeros(1), one, 0, 0, one, one, two, np.zeros(1, dtype=np.uint8),
+            np.zeros(1, dtype=rssi_type), 0, two, one, np.zeros(1), one.copy(), np.zeros(1),
+        )  # fmt: skip
+    return kernel
+
+
 def _accumulate(
     q_ap: np.ndarray,
     q_rssi: np.ndarray,
