@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, ClassVar, Literal, overload
+from typing import Any, ClassVar
 
 import yaml
 
@@ -86,33 +86,6 @@ class Config(core_params.Config):
     """Every package's parameters, validated; `cfg.section('scanner')` is a ScannerParams."""
 
     SECTIONS: ClassVar[tuple[type[Section], ...]] = SECTIONS
-
-    # The core's overloads plus the outer sections', each a Section: compatible (a narrower
-    # return for names the base class types as Section), which mypy's overload check for
-    # overrides does not see.
-    @overload  # type: ignore[override]
-    def section(self, section: Literal["fingerprint"]) -> FingerprintParams: ...
-    @overload
-    def section(self, section: Literal["similarity"]) -> SimilarityParams: ...
-    @overload
-    def section(self, section: Literal["keyframes"]) -> KeyframeParams: ...
-    @overload
-    def section(self, section: Literal["detection"]) -> DetectionParams: ...
-    @overload
-    def section(self, section: Literal["verification"]) -> VerificationParams: ...
-    @overload
-    def section(self, section: Literal["backend"]) -> BackendParams: ...
-    @overload
-    def section(self, section: Literal["evaluation"]) -> EvaluationParams: ...
-    @overload
-    def section(self, section: Literal["scanner"]) -> ScannerParams: ...
-    @overload
-    def section(self, section: Literal["ros"]) -> RosParams: ...
-    @overload
-    def section(self, section: str) -> Section: ...
-
-    def section(self, section: str) -> Section:
-        return super().section(section)
 
 
 def schema(node: str | None = None) -> tuple[Param, ...]:
