@@ -72,3 +72,17 @@ def test_model_reads_config():
     )
     assert (m.sigma, m.formula) == (2.0, "product")
     assert math.isclose(m.pair(FA, FB), 0.5 * 0.5 * math.exp(-16 / 8))
+
+
+@pytest.mark.parametrize("formula", ["geometric", "product"])
+def test_from_shared_stats_equals_from_stats_exactly(formula):
+    # the candidate search's unmasked formula must give from_stats' values to the last bit
+    rng = np.random.default_rng(3)
+    h = rng.integers(1, 130, size=5000)
+    li = (h + rng.integers(0, 60, size=5000)).astype(float)
+    lj = 140
+    sumsq = rng.uniform(0, 30, size=5000) ** 2 * h
+    sumsq[:10] = 0.0
+    model = SimilarityModel(sigma=float(rng.uniform(3, 12)), formula=formula)
+    want = np.asarray(model.from_stats(h, sumsq, li, lj))
+    assert np.array_equal(model.from_shared_stats(h, sumsq, li, lj), want)

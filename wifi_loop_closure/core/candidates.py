@@ -85,8 +85,8 @@ class CandidateIndex:
         self.postings_touched += touched
         owners = np.flatnonzero(h_all)
         h, sumsq = h_all[owners], sumsq_all[owners]
-        sims = self.similarity.from_stats(h, sumsq, self._sizes[owners], len(fp))
-        return owners, np.asarray(sims, dtype=float)
+        sims = self.similarity.from_shared_stats(h, sumsq, self._sizes[owners], len(fp))
+        return owners, sims
 
     def query(self, fp: Fingerprint, travelled_m: float) -> Candidates:
         """Eligible keyframes with similarity >= min_similarity, best first, capped."""

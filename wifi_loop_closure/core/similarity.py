@@ -78,6 +78,22 @@ class SimilarityModel:
     ) -> np.ndarray | float:
         return similarity_from_stats(h, sumsq, li, lj, self.sigma, self.formula)
 
+    def from_shared_stats(
+        self, h: np.ndarray, sumsq: np.ndarray, li: np.ndarray, lj: float
+    ) -> np.ndarray:
+        """`from_stats` for keyframes that share at least one AP (every h >= 1, so every
+        union >= 1 and sum d^2 >= 0): the same operations on the same values, hence the same
+        results, without the masks that guard h = 0 (a third of the candidate search's
+        formula time at 100k keyframes)."""
+        h = h.astype(float)
+        union = li.astype(float) + float(lj) - h
+        if self.formula == GEOMETRIC:
+            kernel = np.exp(-sumsq / (2.0 * self.sigma * self.sigma * h))
+        else:
+            kernel = np.exp(-sumsq / (2.0 * self.sigma * self.sigma)) / h
+        out: np.ndarray = (h / union) * kernel
+        return out
+
     def pair(self, a: Fingerprint, b: Fingerprint) -> float:
         # common APs in a's (sorted) order, by a dict lookup: np.intersect1d on the BSSID
         # strings sorted ~260 of them per call and was the detector's slowest small step
