@@ -305,3 +305,19 @@ def test_bag_with_other_definition_of_our_type(tmp_path):
         bag.write("/wifi/fingerprint", T0, fp)
     with pytest.raises(LoaderError, match="different definition"):
         list(RosbagLoader(path))
+
+
+def test_pose_fields_read_from_cdr_equal_the_full_decode(bag_path, monkeypatch):
+    """Issue 14 §4: odometry and ground truth come from their fixed CDR fields
+    (bag/pose_cdr.py); the events are exactly those of rosbags' full deserialisation."""
+    from wifi_loop_closure.bag import pose_cdr
+
+    calls = []
+    decode = pose_cdr.decode_pose
+    monkeypatch.setattr(pose_cdr, "decode_pose", lambda *a: calls.append(1) or decode(*a))
+    fast = list(RosbagLoader(bag_path))
+    n_pose = sum(not isinstance(e, FingerprintEvent) for e in fast)
+    assert len(calls) >= n_pose > 100  # the fast path did read them
+    monkeypatch.setattr(pose_cdr, "decodable", lambda msgtype: False)
+    full = list(RosbagLoader(bag_path))
+    assert len(fast) == len(full) > 100 and fast == full

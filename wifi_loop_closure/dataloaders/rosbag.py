@@ -27,6 +27,7 @@ import yaml
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 from wifi_loop_closure import topics
+from wifi_loop_closure.bag import pose_cdr
 from wifi_loop_closure.bag import typestore as ts_mod
 from wifi_loop_closure.bag.salvage import RECOVER_HINT, McapSalvage
 from wifi_loop_closure.core.events import (
@@ -215,11 +216,22 @@ class RosbagLoader:
         """(topic, msgtype, log ns, decoded message or the decoding error) of our topics."""
         if reader is not None:
             conns = [c for c in reader.connections if c.topic in self._role_of]
+            # Pose messages are read from their fixed CDR fields (bag/pose_cdr.py), once the
+            # connection's first message decoded that way equals the full deserialisation.
+            fast: dict[int, bool] = {}
             for conn, log_ns, raw in reader.messages(connections=conns):
+                ok = fast.get(conn.id)
+                if ok is not False and pose_cdr.decodable(conn.msgtype):
+                    quick = pose_cdr.decode_pose(raw, conn.msgtype)
+                    if ok and quick is not None:
+                        yield conn.topic, conn.msgtype, log_ns, quick
+                        continue
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
                 except AnyReaderError as exc:
                     msg = exc
+                if ok is None and pose_cdr.decodable(conn.msgtype):
+                    fast[conn.id] = quick is not None and pose_cdr.same_pose(quick, msg)
                 yield conn.topic, conn.msgtype, log_ns, msg
             return
         store = ts_mod.typestore()
