@@ -19,6 +19,7 @@ from wifi_loop_closure.core.verification import (
     FORWARD_BACKWARD,
     RESIDUAL,
     WEAK_MATCHES,
+    YAW_UNCERTAIN,
     SequenceVerifier,
     compose,
     inverse,
@@ -203,3 +204,23 @@ def test_dense_window_path_equals_sparse(monkeypatch):
     for a in range(20):
         for b in range(20):
             assert dense[a, b] == pytest.approx(model.pair(fps[a], fps[10 + b]), abs=1e-9)
+
+
+def test_yaw_check_runs_before_the_backward_alignment():
+    # The yaw check needs only the forward fit; a candidate it rejects costs one alignment,
+    # not two (the verification's most frequent late rejection), and says why.
+    kfs = keyframes(straight())
+    calls = []
+
+    def counting(v: SequenceVerifier) -> SequenceVerifier:
+        align = v._align
+        v._align = lambda *a: calls.append(1) or align(*a)  # type: ignore[method-assign]
+        return v
+
+    passed = counting(verifier(diagonal_sims()))
+    assert passed.verify(kfs, I, J).accepted and len(calls) == 2  # forward and backward
+    calls.clear()
+    # an impossible yaw limit and an impossible forward-backward tolerance: both would fail
+    tight = counting(verifier(diagonal_sims(), max_yaw_sigma_rad=1e-6, max_fb_translation_m=0.0))
+    v = tight.verify(kfs, I, J)
+    assert not v.accepted and v.reason == YAW_UNCERTAIN and len(calls) == 1

@@ -179,16 +179,6 @@ class SequenceVerifier:
         # a passed alignment carries all of them
         assert fwd.fit is not None and fwd.q is not None and fwd.p is not None
         assert fwd.wn is not None
-        if self.forward_backward:
-            bwd = self._align(sims.T, pj, pi)  # T_ji, fitted from window j's side
-            if bwd.reason or not self._consistent(fwd, bwd):
-                return Verification(
-                    False,
-                    FORWARD_BACKWARD,
-                    fit=fwd.fit,
-                    matched_pairs=fwd.m,
-                    mean_residual_m=fwd.mean_res,
-                )
         closure = self._closure(
             keyframes[i],
             keyframes[j],
@@ -201,10 +191,22 @@ class SequenceVerifier:
             fwd.mean_res,
             _spacing(pi, pj),
         )
+        # the yaw check needs only the forward fit, and fails more often than the
+        # forward-backward check that would need a second alignment: it goes first
         if not math.sqrt(closure.covariance[2, 2]) <= self.max_yaw_sigma:
             return Verification(
                 False, YAW_UNCERTAIN, fit=fwd.fit, matched_pairs=fwd.m, mean_residual_m=fwd.mean_res
             )
+        if self.forward_backward:
+            bwd = self._align(sims.T, pj, pi)  # T_ji, fitted from window j's side
+            if bwd.reason or not self._consistent(fwd, bwd):
+                return Verification(
+                    False,
+                    FORWARD_BACKWARD,
+                    fit=fwd.fit,
+                    matched_pairs=fwd.m,
+                    mean_residual_m=fwd.mean_res,
+                )
         return Verification(True, "", closure, fwd.fit, fwd.m, fwd.mean_res)
 
     def _align(self, sims: np.ndarray, dst_xy: np.ndarray, src_xy: np.ndarray) -> _Alignment:
