@@ -32,6 +32,7 @@ SCRIPTS = [
     ("offline", "bench_offline.py"),
     ("live", "bench_live.py"),
     ("memory", "bench_memory.py"),
+    ("long_session", "bench_long_session.py"),
     ("real_data", "real_data.py"),
     ("maps", "bench_maps.py"),
     ("relocalisation", "relocalisation.py"),
@@ -42,6 +43,7 @@ TIMEOUT_S = {
     "offline": 600,
     "live": 300,
     "memory": 600,
+    "long_session": 5400,
     "real_data": 3600,
     "maps": 600,
     "relocalisation": 3600,
@@ -192,6 +194,32 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
         None if v is None else v >= 1000.0,
         name="offline_throughput_1h",
     )
+    # issue 15 §5: long sessions offline (bench_long_session.py)
+    for r in (results.get("long_session") or {}).get("rows", []):
+        h = r["duration_s"] / 3600
+        tag = f"{round(r['duration_s'] / 60)}min"
+        kf = f"{r['keyframes']:,} keyframes" if r.get("keyframes") else ""
+        four = abs(h - 4.0) < 1e-6
+        row(
+            6,
+            f"long session offline, {h:g} h, wall time",
+            "<= 60 s" if four else "-",
+            r["wall_s"],
+            "s",
+            (r["wall_s"] <= 60.0) if four else None,
+            f"{kf}, CPU {r['cpu_s']:.0f} s",
+            name=f"long_session_{tag}_wall",
+        )
+        row(
+            6,
+            f"long session offline, {h:g} h, peak RSS",
+            "<= 600 MB",
+            r["peak_rss_mb"],
+            "MB",
+            r["peak_rss_mb"] <= 600.0,
+            f"{wl.fmt(r['mb_per_1000_keyframes'])} MB per 1 000 keyframes",
+            name=f"long_session_{tag}_peak_rss",
+        )
     # issue 11 §4: maps and relocalisation
     maps, reloc = results.get("maps"), results.get("relocalisation")
     big = (maps or {}).get("rows", [None])[-1] if maps else None

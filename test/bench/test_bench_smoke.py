@@ -206,6 +206,19 @@ def test_real_data_smoke(tmp_path):
     assert "| ipin | t21 |" in md and "## Aggregates" in md
 
 
+def test_long_session_smoke(tmp_path):
+    d = _smoke("bench_long_session.py", tmp_path, timeout=300)
+    assert [r["duration_s"] for r in d["rows"]] == [60.0]
+    for r in d["rows"]:
+        assert r["exit_code"] == 0 and r["keyframes"] > 20 and r["peak_rss_mb"] > 50
+    sys.path.insert(0, str(BENCH))
+    import run_all
+
+    rows = {r["name"]: r for r in run_all.goals({"long_session": d})}
+    assert rows["long_session_1min_peak_rss"]["unit"] == "MB"
+    assert rows["long_session_1min_wall"]["met"] is None  # the goal is for 4 h
+
+
 def test_maps_smoke(tmp_path):
     d = _smoke("bench_maps.py", tmp_path)
     (row,) = d["rows"]
