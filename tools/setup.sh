@@ -50,4 +50,17 @@ if [ ! -f install/setup.bash ] || [ "$(cat install/.build.sha256 2>/dev/null || 
   )
   echo "$build_hash" > install/.build.sha256
 fi
+# The candidate search's compiled pass (core/postings.py) goes into numba's on-disk cache now,
+# whenever that file changed, so that the first node or test of a checkout loads it (~1 s)
+# instead of compiling it (2-5 s, more under load).
+kernel_hash=$(cat .venv/.requirements.sha256 wifi_loop_closure/core/postings.py | sha256sum | cut -d' ' -f1)
+if [ "$(cat install/.postings.sha256 2>/dev/null || true)" != "$kernel_hash" ]; then
+  echo "setup: compiling the candidate search (core/postings.py, numba)"
+  (
+    # shellcheck disable=SC1091
+    . tools/env.sh
+    python -c 'from wifi_loop_closure.core.postings import compiled_pass; compiled_pass()'
+  ) || { echo "setup: compiling core/postings.py failed" >&2; exit 1; }
+  echo "$kernel_hash" > install/.postings.sha256
+fi
 echo "setup: ready (. tools/env.sh to use it in a shell)"
