@@ -5,9 +5,13 @@ from wifi_loop_closure.core.fingerprint import Fingerprint
 from wifi_loop_closure.core.postings import BLOCK, PostingStore
 
 
-def _fp(rng, names, k, t, integer=False):
+def _fp(rng, names, k, t, kind="integer"):
     keys = rng.choice(names, size=k, replace=False)
-    rssi = rng.integers(-95, -30, size=k) if integer else rng.uniform(-95, -30, size=k)
+    rssi = rng.integers(-95, -30, size=k).astype(float)
+    if kind == "half":  # a float32 exactly, not an integer
+        rssi += 0.5
+    elif kind == "fractional":  # a float64 only
+        rssi = rng.uniform(-95, -30, size=k)
     return Fingerprint.from_mapping(t, {str(b): float(r) for b, r in zip(keys, rssi)})
 
 
@@ -26,11 +30,19 @@ def _exhaustive(fps, q, max_id):
     return h, s
 
 
-# RSSI in integer dBm are stored as float32 (exact); from the first RSSI that is not a float32
-# (fractional_from: its keyframe id), all of them as float64
-@pytest.mark.parametrize("fractional_from", [0, BLOCK + 5, None])
+# RSSI in integer dBm are stored as int8, exactly; from the first keyframe (`wider_from`) with
+# an RSSI that needs more (`wider`: a float32, or a float64 only), all of them in that type
+@pytest.mark.parametrize(
+    "wider, wider_from, stored",
+    [
+        (None, None, np.int8),
+        ("half", BLOCK + 5, np.float32),
+        ("fractional", 0, np.float64),
+        ("fractional", BLOCK + 5, np.float64),
+    ],
+)
 @pytest.mark.parametrize("seed", [0, 1])
-def test_statistics_equal_the_exhaustive_pass_bit_for_bit(seed, fractional_from):
+def test_statistics_equal_the_exhaustive_pass_bit_for_bit(seed, wider, wider_from, stored):
     rng = np.random.default_rng(seed)
     # the vocabulary grows over time: APs first seen after a block was sealed must still be
     # found in the tail and in later blocks, and ignored in the earlier ones
@@ -42,15 +54,16 @@ def test_statistics_equal_the_exhaustive_pass_bit_for_bit(seed, fractional_from)
             names[: 60 + (340 * t) // n],
             int(rng.integers(1, 40)),
             t,
-            integer=fractional_from is None or t < fractional_from,
+            kind="integer" if wider is None or t < wider_from else wider,
         )
         for t in range(n)
     ]
     store = PostingStore()
     for fp in fps:
         store.add(fp)
-    assert store._rssi.dtype == (np.float32 if fractional_from is None else np.float64)
-    queries = [_fp(rng, names, 50, 0, integer=q % 2 == 0) for q in range(4)] + [fps[5], fps[-1]]
+    assert store._rssi.dtype == stored
+    kinds = ["integer", "half", "fractional", "integer"]
+    queries = [_fp(rng, names, 50, 0, kind=k) for k in kinds] + [fps[5], fps[-1]]
     for q in queries:
         for max_id in (0, BLOCK - 1, BLOCK, 2 * BLOCK + 3, n - 1):
             h, s, touched = store.accumulate(q, max_id)

@@ -29,6 +29,15 @@ from .fingerprint import Fingerprint
 BLOCK = 256  # at most 256: ids within a block are stored as uint8
 
 
+def _rssi_type(rssi: np.ndarray) -> type[np.generic]:
+    """The narrowest of int8, float32, float64 that holds these values exactly."""
+    if len(rssi) == 0 or (
+        np.array_equal(np.round(rssi), rssi) and rssi.min() >= -128 and rssi.max() <= 127
+    ):
+        return np.int8
+    return np.float32 if np.array_equal(rssi.astype(np.float32), rssi) else np.float64
+
+
 def _grow(a: np.ndarray, need: int) -> np.ndarray:
     if need <= len(a):
         return a
@@ -43,12 +52,13 @@ class PostingStore:
     def __init__(self) -> None:
         compiled_pass()
         self.vocab: dict[str, int] = {}  # BSSID -> AP id
-        # sealed blocks: postings AP-major within each block, as (id - block's first id, rssi):
-        # 1 + 4 bytes a posting while every RSSI so far is exactly a float32 (integer dBm
-        # always is), 1 + 8 from the first one that is not. The query reads all of them, so
-        # their size is its memory traffic: a third of the int32 + float64 layout.
+        # sealed blocks: postings AP-major within each block, as (id - block's first id, rssi).
+        # The RSSI in the narrowest type that holds every value so far exactly: int8 for
+        # integer dBm (what scanners report), else float32, else float64, widened (exactly)
+        # from the first value that needs it. A query reads all its postings, so their size
+        # is its memory traffic: 2 bytes a posting instead of int32 + float64's 12.
         self._ids = np.empty(1024, dtype=np.uint8)
-        self._rssi = np.empty(1024, dtype=np.float32)
+        self._rssi: np.ndarray = np.empty(1024, dtype=np.int8)
         self._n = 0
         # per block: its AP offsets start at _ptr[_base[b]], for APs 0.._naps[b]-1 (the
         # vocabulary when it was sealed; later APs have no postings in it)
@@ -74,10 +84,10 @@ class PostingStore:
         self._tail_rssi = _grow(self._tail_rssi, o + len(aps))
         self._tail_ap[o : o + len(aps)] = aps
         self._tail_rssi[o : o + len(aps)] = fp.rssi
-        if self._rssi.dtype == np.float32 and not np.array_equal(
-            fp.rssi.astype(np.float32), fp.rssi
-        ):
-            self._rssi = self._rssi.astype(np.float64)  # exact: widening loses nothing
+        if self._rssi.dtype != np.float64:
+            need = _rssi_type(fp.rssi)
+            if np.dtype(need).itemsize > self._rssi.dtype.itemsize:
+                self._rssi = self._rssi.astype(need)  # exact: widening loses nothing
         self._tail_kf += 1
         self._tail_off[self._tail_kf] = o + len(aps)
         self.keyframes += 1
@@ -144,14 +154,14 @@ class PostingStore:
 
 @cache
 def compiled_pass() -> Callable[..., Any]:
-    """The compiled `_accumulate`, for both RSSI layouts. Compiled (or, after the first run of
+    """The compiled `_accumulate`, for the three RSSI layouts. Compiled (or, after the first run of
     an install, loaded from numba's cache) once per process, when the first store is made:
     a live node pays it at start, not at its first eligible keyframe; numba is imported only
     then, so processes that never search (the CLI's help, the tools) do not load it."""
     from numba import njit
 
     kernel = njit(cache=True, nogil=True)(_accumulate)
-    for rssi_type in (np.float32, np.float64):
+    for rssi_type in (np.int8, np.float32, np.float64):
         one, two = np.zeros(1, dtype=np.int64), np.zeros(2, dtype=np.int64)
         kernel(
             one, np.zeros(1), one, 0, 0, one, one, two, np.zeros(1, dtype=np.uint8),
