@@ -200,8 +200,9 @@ def pooled_similarity(
     chunk_rows: int = 256,
 ) -> PooledMatrix:
     """The fingerprints' pairwise similarity matrix, block-max pooled as `plot_similarity_matrix`
-    shows it, computed a band of rows at a time: memory grows with n x chunk_rows, not n^2
-    (the full matrix at 4 000 keyframes took ~880 MB with its temporaries)."""
+    shows it, computed a band of rows at a time over the lower triangle: memory grows with
+    n x chunk_rows, not n^2 (the full matrix at 4 000 keyframes took ~880 MB with its
+    temporaries), and half the pairs are computed."""
     n = len(fingerprints)
     block = max(1, int(np.ceil(n / max_pixels)))
     m = -(-n // block)
@@ -210,16 +211,17 @@ def pooled_similarity(
     enc = [vocab.encode(f) for f in fingerprints]
     img = np.zeros((m, m))
     step = block * max(1, chunk_rows // block)  # bands aligned with the pooling blocks
-    pad = m * block - n
     for start in range(0, n, step):
-        band = model.matrix_encoded(enc[start : start + step], enc, len(vocab))
+        # The similarity is symmetric: each band needs the columns up to its own end only
+        # (half the pairs); the upper triangle is mirrored below.
+        end = min(start + step, n)
+        band = model.matrix_encoded(enc[start:end], enc[:end], len(vocab))
         band = np.nan_to_num(band, nan=0.0)
-        rows = band.shape[0]
-        full = -(-rows // block) * block
-        band = np.pad(band, ((0, full - rows), (0, pad)))
+        rb, cb = -(-(end - start) // block), -(-end // block)
+        band = np.pad(band, ((0, rb * block - (end - start)), (0, cb * block - end)))
         r0 = start // block
-        img[r0 : r0 + full // block] = band.reshape(full // block, block, m, block).max(axis=(1, 3))
-    return PooledMatrix(img, block, n)
+        img[r0 : r0 + rb, :cb] = band.reshape(rb, block, cb, block).max(axis=(1, 3))
+    return PooledMatrix(np.maximum(img, img.T), block, n)
 
 
 def plot_similarity_matrix(
