@@ -89,6 +89,27 @@ def spin_until(
     return done()
 
 
+def spin_while_progressing(
+    executor: SingleThreadedExecutor,
+    done: Callable[[], bool],
+    progress: Callable[[], object],
+    stall_s: float,
+) -> bool:
+    """Spin until `done()`, for as long as `progress()` keeps changing: fail only after
+    scaled(stall_s) without any change. A consumer that works through a backlog slowly (a
+    starved node) is waited for; one that stopped is not."""
+    last = progress()
+    deadline = time.monotonic() + scaled(stall_s)
+    while time.monotonic() < deadline:
+        if done():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+        now = progress()
+        if now != last:
+            last, deadline = now, time.monotonic() + scaled(stall_s)
+    return done()
+
+
 def spin_for(executor: SingleThreadedExecutor, seconds: float) -> None:
     """Spin for `seconds` (not scaled): pacing, never a wait for a result."""
     deadline = time.monotonic() + seconds

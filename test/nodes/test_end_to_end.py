@@ -16,7 +16,14 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 import rclpy
 from nav_msgs.msg import Odometry, Path
-from node_testutil import domain_id, ros_context, spin_until, start_node, stop
+from node_testutil import (
+    domain_id,
+    ros_context,
+    spin_until,
+    spin_while_progressing,
+    start_node,
+    stop,
+)
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Empty, Float64MultiArray, String
 from timing import scaled
@@ -74,6 +81,17 @@ def _path_error(path, ref) -> np.ndarray:
     """Per keyframe, how far the node's corrected path is from the pipeline's."""
     xy = np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
     return np.linalg.norm(xy - ref.optimized_poses[:, :2], axis=1)
+
+
+def _tails(logs, n=40):
+    """The last lines of each node's log, for a failure message."""
+    out = {}
+    for name, f in logs.items():
+        f.flush()
+        f.seek(0)
+        out[name] = f.read().splitlines()[-n:]
+        f.seek(0, 2)
+    return out
 
 
 def _start(module, dom, params, log):
@@ -178,7 +196,12 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
                 "/wifi/fingerprint": n_scans,
             }
             # every message consumed before the end-of-run flush (nothing dropped)
-            assert spin_until(ex, lambda: loop_node().get("messages_in") == n_odom + n_scans, 60), (
+            assert spin_while_progressing(
+                ex,
+                lambda: loop_node().get("messages_in") == n_odom + n_scans,
+                lambda: loop_node().get("messages_in"),
+                30,
+            ), (
                 loop_node(),
                 n_odom + n_scans,
             )
@@ -187,7 +210,9 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
             assert spin_until(
                 ex, lambda: loop_node().get("flushes") == 1 and len(got["closures"]) >= n_ref, 30
             ), (got["loop"].get("counters"), ref.counters)
-            assert spin_until(
+            # the backend works through its backlog (an iSAM2 update and a path per keyframe)
+            # at the pace the machine allows: wait as long as it makes progress
+            assert spin_while_progressing(
                 ex,
                 lambda: (
                     backend().get("keyframes_added") == len(ref.keyframes)
@@ -197,8 +222,14 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
                     and got["path"] is not None
                     and len(got["path"].poses) == len(ref.keyframes)
                 ),
+                lambda: (backend().get("isam_updates"), got["path"] and len(got["path"].poses)),
                 30,
-            ), backend()
+            ), (
+                backend(),
+                got["backend"].get("counters"),
+                got["loop"].get("counters"),
+                _tails(logs),
+            )
             # the path published after the last closure may still be on its way (checked below)
             spin_until(ex, lambda: _path_error(got["path"], ref).max() < 0.05, 10)
             sim_stamp = got["loop"]["stamp"]
