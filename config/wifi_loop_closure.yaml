@@ -17,7 +17,7 @@
       min_spacing_m: 0.0
       odom_buffer_s: 60.0
       max_wait_s: 2.0
-      max_waiting_fingerprints: 32
+      max_waiting_fingerprints: 1000
       max_odom_gap_s: 1.0
       max_stamp_jump_s: 30.0
       stamp_jump_confirmations: 5

@@ -34,6 +34,28 @@ def test_fingerprint_waits_for_odometry_then_released():
     assert k.counters["fingerprints_waiting"] == 0
 
 
+def test_odometry_taken_late_by_a_busy_node_only_delays_the_keyframes():
+    """Live, a starved node takes odometry callbacks late (its odometry queue holds 5000
+    messages, 250 s at 20 Hz) while fingerprints keep coming: each fingerprint waits, none is
+    dropped, and the keyframes are those of the prompt case (the default wait queue)."""
+    lag_s, n = 250, 300
+    late, prompt = Keyframer(), Keyframer()
+    got, want = [], []
+    for k in range(n + lag_s + 10):
+        now = 0.05 * k  # the node's steady clock: odometry keeps arriving, so nothing expires
+        if k < n:
+            got += late.add_fingerprint(fp(lag_s + k), now=now)
+        for j in range(20):
+            t = k + j / 20
+            got += late.add_odometry(S(t, t, 0.0, 0.0), now=now)
+            want += prompt.add_odometry(S(t, t, 0.0, 0.0))
+            if lag_s <= t < lag_s + n and j == 0:
+                want += prompt.add_fingerprint(fp(t))
+    assert late.counters.get("skip_wait_queue_full", 0) == 0
+    assert len(got) == len(want) == n
+    assert [(kf.stamp, kf.pose) for kf in got] == [(kf.stamp, kf.pose) for kf in want]
+
+
 def test_no_odometry_at_all_is_counted():
     k = Keyframer()
     assert k.add_fingerprint(fp(1.0)) == []

@@ -269,9 +269,11 @@ class KeyframeParams(Section):
         60.0,
     )
     max_waiting_fingerprints: int = param(
-        32,
+        1000,
         "Bound on fingerprints waiting for odometry; when full the oldest is dropped and "
-        "counted (scans come every ~0.5-4 s, so 32 covers any sensible max_wait_s).",
+        "counted. Live, a busy node takes its odometry callbacks late (up to the node's "
+        "odometry queue of 5000 messages) while fingerprints keep coming; the bound must "
+        "hold the fingerprints of that lag, so that a slow machine only delays keyframes.",
         1,
         10000,
     )
