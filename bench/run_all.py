@@ -353,6 +353,16 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
                 "ms",
                 None,
             )
+            row(
+                1,
+                f"candidate search per keyframe at {p['map_size']:,}, median",
+                "-",
+                _get(p, "fast", "search", "median_ms"),
+                "ms",
+                None,
+                f"p95 {wl.fmt(_get(p, 'fast', 'search', 'p95_ms'))} ms, "
+                f"{wl.fmt(_get(p, 'postings_touched_median'))} postings",
+            )
             ref = p.get("reference")
             if ref:
                 row(
