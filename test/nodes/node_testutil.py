@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import IO
 
 import rclpy
@@ -207,3 +208,83 @@ def loop_closure_inputs(t: Probe, odom_topic: str = topics.ODOM) -> tuple[Publis
     odom = t.node.create_publisher(Odometry, odom_topic, input_qos(ODOM_DEPTH))
     fp = t.node.create_publisher(WifiFingerprint, topics.FINGERPRINT, input_qos(FINGERPRINT_DEPTH))
     return odom, fp
+
+
+def wifi_lc(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
+    """`wifi-lc ARGS` (the CLI, as a module), checked, its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "wifi_loop_closure.cli.main", *args],
+        check=True,
+        timeout=scaled(timeout_s),
+        capture_output=True,
+    )
+
+
+def start_nodes_with_params_file(
+    domain: int, params_file: Path, log_dir: Path
+) -> tuple[dict[str, subprocess.Popen], dict[str, IO[str]]]:
+    """The loop-closure and backend nodes on `domain`, reading `params_file`, with sim time;
+    each one's output in log_dir/<loop|backend>.log (see `stop_nodes`)."""
+    logs = {name: open(log_dir / f"{name}.log", "w+") for name in ("loop", "backend")}
+    procs = {
+        name: start_node(
+            module,
+            domain,
+            "--params-file",
+            str(params_file),
+            params={"use_sim_time": True},
+            log=logs[name],
+        )
+        for name, module in (("loop", "loop_closure_node"), ("backend", "backend_node"))
+    }
+    return procs, logs
+
+
+def stop_nodes(
+    procs: Mapping[str, subprocess.Popen], logs: Mapping[str, IO[str]]
+) -> tuple[dict[str, int | None], dict[str, str]]:
+    """Stop every node (as `stop`); their exit codes and their whole logs, by name."""
+    for p in procs.values():
+        stop(p)
+    text = {}
+    for name, f in logs.items():
+        f.seek(0)
+        text[name] = f.read()
+        f.close()
+    return {name: p.returncode for name, p in procs.items()}, text
+
+
+def log_tails(logs: Mapping[str, IO[str]], n: int = 40) -> dict[str, list[str]]:
+    """The last lines of each node's log so far, for a failure message."""
+    out = {}
+    for name, f in logs.items():
+        f.flush()
+        f.seek(0)
+        out[name] = f.read().splitlines()[-n:]
+        f.seek(0, 2)
+    return out
+
+
+def start_replay(bag: Path, domain: int, rate: float, wait_s: float = 30.0) -> subprocess.Popen:
+    """`wifi-lc replay BAG` of odometry and fingerprints onto `domain` at `rate`, once the
+    nodes subscribe (at most scaled(wait_s)); its JSON summary is the last stderr line."""
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "wifi_loop_closure.cli.main",
+            "replay",
+            str(bag),
+            "--rate",
+            str(rate),
+            "--topics",
+            topics.ODOM,
+            topics.FINGERPRINT,
+            "--wait-for-subscribers",
+            str(scaled(wait_s)),
+        ],
+        env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )

@@ -4,9 +4,6 @@ closures as the offline pipeline on the same bag, and the same corrected path wi
 """
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,11 +15,14 @@ import rclpy
 from nav_msgs.msg import Odometry, Path
 from node_testutil import (
     domain_id,
+    log_tails,
     ros_context,
     spin_until,
     spin_while_progressing,
-    start_node,
-    stop,
+    start_nodes_with_params_file,
+    start_replay,
+    stop_nodes,
+    wifi_lc,
 )
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Empty, Float64MultiArray, String
@@ -52,25 +52,17 @@ PARAMS = """/**:
 @pytest.fixture(scope="module")
 def sim_bag(tmp_path_factory):
     out = tmp_path_factory.mktemp("e2e")
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.cli.main",
-            "simulate",
-            "--out",
-            str(out),
-            "--name",
-            "run",
-            "--seed",
-            "0",
-            "--duration-s",
-            str(SIM_DURATION_S),
-            "--quiet",
-        ],
-        check=True,
-        timeout=scaled(120),
-        capture_output=True,
+    wifi_lc(
+        "simulate",
+        "--out",
+        str(out),
+        "--name",
+        "run",
+        "--seed",
+        "0",
+        "--duration-s",
+        str(SIM_DURATION_S),
+        "--quiet",
     )
     params = out / "params.yaml"
     params.write_text(PARAMS)
@@ -81,23 +73,6 @@ def _path_error(path, ref) -> np.ndarray:
     """Per keyframe, how far the node's corrected path is from the pipeline's."""
     xy = np.array([[p.pose.position.x, p.pose.position.y] for p in path.poses])
     return np.linalg.norm(xy - ref.optimized_poses[:, :2], axis=1)
-
-
-def _tails(logs, n=40):
-    """The last lines of each node's log, for a failure message."""
-    out = {}
-    for name, f in logs.items():
-        f.flush()
-        f.seek(0)
-        out[name] = f.read().splitlines()[-n:]
-        f.seek(0, 2)
-    return out
-
-
-def _start(module, dom, params, log):
-    return start_node(
-        module, dom, "--params-file", str(params), params={"use_sim_time": True}, log=log
-    )
 
 
 @pytest.mark.timing
@@ -112,11 +87,7 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
     n_scans = ref.counters["keyframer"]["scans_in"]
 
     dom = domain_id(40)
-    logs = {name: open(tmp_path / f"{name}.log", "w+") for name in ("loop", "backend")}
-    procs = {
-        "loop": _start("loop_closure_node", dom, params, logs["loop"]),
-        "backend": _start("backend_node", dom, params, logs["backend"]),
-    }
+    procs, logs = start_nodes_with_params_file(dom, params, tmp_path)
     got = {"closures": [], "lio": [], "path": None, "odom": 0, "loop": {}, "backend": {}}
     replay = None
     try:
@@ -165,27 +136,7 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
             assert spin_until(ex, lambda: got["loop"] and got["backend"], 60), (
                 "the nodes did not come up"
             )
-            env = dict(os.environ, ROS_DOMAIN_ID=str(dom))
-            replay = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "wifi_loop_closure.cli.main",
-                    "replay",
-                    str(bag),
-                    "--rate",
-                    str(RATE),
-                    "--topics",
-                    "/odom",
-                    "/wifi/fingerprint",
-                    "--wait-for-subscribers",
-                    str(scaled(30)),
-                ],
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
+            replay = start_replay(bag, dom, RATE)
             assert spin_until(
                 ex, lambda: replay.poll() is not None, 30 + SIM_DURATION_S / RATE * 2.5
             ), "replay did not finish"
@@ -228,7 +179,7 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
                 backend(),
                 got["backend"].get("counters"),
                 got["loop"].get("counters"),
-                _tails(logs),
+                log_tails(logs),
             )
             # the path published after the last closure may still be on its way (checked below)
             spin_until(ex, lambda: _path_error(got["path"], ref).max() < 0.05, 10)
@@ -238,14 +189,7 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
     finally:
         if replay is not None and replay.poll() is None:
             replay.kill()
-        for p in procs.values():
-            stop(p)
-        codes = {name: p.returncode for name, p in procs.items()}
-        for f in logs.values():
-            f.seek(0)
-        text = {name: f.read() for name, f in logs.items()}
-        for f in logs.values():
-            f.close()
+        codes, text = stop_nodes(procs, logs)
     assert codes == {"loop": 0, "backend": 0}, text
 
     # the same closures, with the same constraints

@@ -5,9 +5,6 @@ wifi_loop_closure/relocalisation, the corrected path comes out in the map frame,
 writes both sessions as one map and ~/reset starts a third session."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,7 +16,15 @@ pytest.importorskip("std_srvs.srv")
 import rclpy
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Path
-from node_testutil import domain_id, ros_context, spin_until, start_node, stop
+from node_testutil import (
+    domain_id,
+    ros_context,
+    spin_until,
+    start_nodes_with_params_file,
+    start_replay,
+    stop_nodes,
+    wifi_lc,
+)
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Empty, String
 from std_srvs.srv import Trigger
@@ -45,32 +50,10 @@ def world(tmp_path_factory):
         ("a", ["--duration-s", "500"]),
         ("b", ["--duration-s", str(SESSION_S), "--session-seed", "1"]),
     ):
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "wifi_loop_closure.cli.main",
-                "simulate",
-                "--out",
-                str(out),
-                "--name",
-                name,
-                "--quiet",
-                *extra,
-            ],
-            check=True,
-            timeout=scaled(300),
-            capture_output=True,
-        )
+        wifi_lc("simulate", "--out", str(out), "--name", name, "--quiet", *extra, timeout_s=300)
     built = pipeline.run(RosbagLoader(out / "a"), Config(), progress=False)
     save_map(out / "map.db", built.merged_map(results.ground_truth_at_keyframes(built)))
     return out
-
-
-def _start(module, dom, params, log):
-    return start_node(
-        module, dom, "--params-file", str(params), params={"use_sim_time": True}, log=log
-    )
 
 
 def _call(node, ex, name):
@@ -97,11 +80,7 @@ def test_relocalise_live_in_a_saved_map(world, tmp_path):
     assert ref.relocalisations, "the offline run of the same session relocalises"
 
     dom = domain_id(46)
-    logs = {n: open(tmp_path / f"{n}.log", "w+") for n in ("loop", "backend")}
-    procs = {
-        "loop": _start("loop_closure_node", dom, params, logs["loop"]),
-        "backend": _start("backend_node", dom, params, logs["backend"]),
-    }
+    procs, logs = start_nodes_with_params_file(dom, params, tmp_path)
     got = {"reloc": [], "path": None, "loop": {}}
     replay = None
     try:
@@ -127,27 +106,7 @@ def test_relocalise_live_in_a_saved_map(world, tmp_path):
             flush = node.create_publisher(Empty, topics.FLUSH, qos.default_qos())
             assert spin_until(ex, lambda: bool(got["loop"]), scaled(60)), "no loop node"
             assert got["loop"]["counters"]["map"]["map_keyframes"] == len(wmap)
-            env = dict(os.environ, ROS_DOMAIN_ID=str(dom))
-            replay = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "wifi_loop_closure.cli.main",
-                    "replay",
-                    str(world / "b"),
-                    "--rate",
-                    str(RATE),
-                    "--topics",
-                    "/odom",
-                    "/wifi/fingerprint",
-                    "--wait-for-subscribers",
-                    "30",
-                ],
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
+            replay = start_replay(world / "b", dom, RATE, wait_s=10)
             assert spin_until(
                 ex, lambda: replay.poll() is not None, scaled(60 + SESSION_S / RATE * 2.5)
             ), "replay did not finish"
@@ -176,13 +135,7 @@ def test_relocalise_live_in_a_saved_map(world, tmp_path):
     finally:
         if replay is not None and replay.poll() is None:
             replay.kill()
-        for p in procs.values():
-            stop(p)
-        for f in logs.values():
-            f.seek(0)
-        text = {n: f.read() for n, f in logs.items()}
-        for f in logs.values():
-            f.close()
+        _codes, text = stop_nodes(procs, logs)
     assert "relocalised: session 1" in text["loop"], text["loop"][-3000:]
 
     # the relocalisation on the topic: where the offline run put the session, in the map frame
