@@ -7,8 +7,9 @@ the same data.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol
 
 from wifi_loop_closure.core.events import Event
@@ -39,3 +40,13 @@ class LoaderStats:
 
     def skip(self, reason: str, n: int = 1) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + n
+
+
+def locates(find_dir: Callable[[Path], Path], path: Path) -> bool:
+    """Whether `find_dir` (a loader's folder finder, LoaderError when it finds none) accepts
+    `path`."""
+    try:
+        find_dir(path)
+    except LoaderError:
+        return False
+    return True

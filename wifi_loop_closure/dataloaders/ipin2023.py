@@ -28,16 +28,20 @@ from __future__ import annotations
 import gzip
 import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from wifi_loop_closure.core.events import Event, FingerprintEvent
+from wifi_loop_closure.core.events import FingerprintEvent
 from wifi_loop_closure.core.types import AccessPointReading
-from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
-from wifi_loop_closure.dataloaders.synthetic_odometry import DriftModel, interleave, sample_path
+from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats, locates
+from wifi_loop_closure.dataloaders.synthetic_odometry import (
+    DriftModel,
+    SyntheticSession,
+    sample_path,
+)
 
 EARTH_RADIUS_M = 6371008.8  # mean Earth radius (IUGG)
 LOG_RE = re.compile(r"^IPIN2023_T3_\w*?Trial(\d+)_repetition(\d+)\.txt(\.gz)?$")
@@ -193,11 +197,7 @@ def logs_dir(root: str | Path) -> Path:
 
 
 def is_ipin2023(path: Path) -> bool:
-    try:
-        logs_dir(path)
-    except LoaderError:
-        return False
-    return True
+    return locates(logs_dir, path)
 
 
 def available_logs(root: str | Path) -> dict[int, dict[int, Path]]:
@@ -230,7 +230,7 @@ class _Scan:
     ages: np.ndarray = field(repr=False)
 
 
-class Ipin2023Loader:
+class Ipin2023Loader(SyntheticSession[_Scan]):
     """One trial of IPIN 2023 Track 3, its repetitions chained, as base.py events (seconds)."""
 
     def __init__(
@@ -358,11 +358,9 @@ class Ipin2023Loader:
             source=s.source,
         )
 
-    def __len__(self) -> int:
-        return len(self._path.t) + int(self._path.gt_mask.sum()) + len(self._scans)
-
-    def __iter__(self) -> Iterator[Event]:
-        return interleave(self._t0, self._path, self._scans, lambda s: s.stamp, self._fingerprint)
+    @staticmethod
+    def _scan_stamp(s: _Scan) -> float:
+        return s.stamp
 
     def summary(self) -> dict:
         """Counts for reports and summary.json."""
@@ -371,13 +369,5 @@ class Ipin2023Loader:
             "repetitions": list(self.repetitions),
             "floors": sorted({f for r in self.reps for f in r.floors}),
             "landmarks": int(sum(len(r.landmarks) for r in self.reps)),
-            "scans": self.scans_kept,
-            "readings": self.readings_kept,
-            "mean_access_points_per_scan": self.readings_kept / max(1, self.scans_kept),
-            "duration_s": float(self._path.t[-1]),
-            "path_length_m": self._path.path_length_m,
-            "odometry_samples": len(self._path.t),
-            "skipped": dict(self.stats.skipped),
-            "drift_model": dict(vars(self.drift)),
-            "seed": self.seed,
+            **self._session_summary(),
         }

@@ -20,13 +20,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 import numpy as np
 
 from wifi_loop_closure.core.events import Event, FingerprintEvent, GroundTruthEvent, OdometryEvent
 from wifi_loop_closure.core.types import OdometrySample, Pose2
-from wifi_loop_closure.dataloaders.base import LoaderError
+from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
 
 MIN_SEGMENT_M = 0.01  # shorter waypoint segments have no direction of motion
 
@@ -213,3 +213,47 @@ def parse_index_list(text: str, what: str = "number") -> list[int]:
     if not out:
         raise LoaderError(f"empty {what} list {text!r}")
     return out
+
+
+class SyntheticSession(Generic[S]):
+    """The part of a loader built on `sample_path` that does not depend on its dataset: the
+    event count, the event stream and the session half of its summary. A subclass sets
+    `stats`, `drift`, `seed`, `_t0`, `_path`, `_scans` (sorted by stamp), `scans_kept` and
+    `readings_kept`, and says how to stamp and turn a scan into a fingerprint."""
+
+    stats: LoaderStats
+    drift: DriftModel
+    seed: int
+    _t0: float
+    _path: SampledPath
+    _scans: list[S]
+    scans_kept: int
+    readings_kept: int
+
+    @staticmethod
+    def _scan_stamp(scan: S) -> float:
+        raise NotImplementedError
+
+    @staticmethod
+    def _fingerprint(scan: S) -> FingerprintEvent:
+        raise NotImplementedError
+
+    def __len__(self) -> int:
+        return len(self._path.t) + int(self._path.gt_mask.sum()) + len(self._scans)
+
+    def __iter__(self) -> Iterator[Event]:
+        return interleave(self._t0, self._path, self._scans, self._scan_stamp, self._fingerprint)
+
+    def _session_summary(self) -> dict:
+        """The summary keys every such loader reports, after its own."""
+        return {
+            "scans": self.scans_kept,
+            "readings": self.readings_kept,
+            "mean_access_points_per_scan": self.readings_kept / max(1, self.scans_kept),
+            "duration_s": float(self._path.t[-1]),
+            "path_length_m": self._path.path_length_m,
+            "odometry_samples": len(self._path.t),
+            "skipped": dict(self.stats.skipped),
+            "drift_model": dict(vars(self.drift)),
+            "seed": self.seed,
+        }

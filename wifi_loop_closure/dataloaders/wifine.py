@@ -31,16 +31,20 @@ import gzip
 import io
 import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from wifi_loop_closure.core.events import Event, FingerprintEvent
+from wifi_loop_closure.core.events import FingerprintEvent
 from wifi_loop_closure.core.types import AccessPointReading
-from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
-from wifi_loop_closure.dataloaders.synthetic_odometry import DriftModel, interleave, sample_path
+from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats, locates
+from wifi_loop_closure.dataloaders.synthetic_odometry import (
+    DriftModel,
+    SyntheticSession,
+    sample_path,
+)
 
 NAME_RE = re.compile(
     r"^(?P<prefix>.+)_(?P<floors>\d+)_(?:(?P<tag>[A-Za-z]\w*?)_)?"
@@ -121,11 +125,7 @@ def walks_dir(root: str | Path) -> Path:
 
 
 def is_wifine(path: Path) -> bool:
-    try:
-        walks_dir(path)
-    except LoaderError:
-        return False
-    return True
+    return locates(walks_dir, path)
 
 
 def available_walks(root: str | Path) -> dict[int, list[int]]:
@@ -208,7 +208,7 @@ def read_walk(path: Path, stats: LoaderStats, floor: int | None = None) -> Walk:
     return Walk(path.name.split(".")[0], np.array(ts), np.array(xys, dtype=float), ap, rssi)
 
 
-class WifineLoader:
+class WifineLoader(SyntheticSession[tuple[float, Walk, int]]):
     """One floor of WiFine, its walks chained, as base.py events (seconds)."""
 
     def __init__(
@@ -326,26 +326,16 @@ class WifineLoader:
             source=w.name,
         )
 
-    def __len__(self) -> int:
-        return len(self._path.t) + int(self._path.gt_mask.sum()) + len(self._scans)
-
-    def __iter__(self) -> Iterator[Event]:
-        return interleave(self._t0, self._path, self._scans, lambda s: s[0], self._fingerprint)
+    @staticmethod
+    def _scan_stamp(scan: tuple[float, Walk, int]) -> float:
+        return scan[0]
 
     def summary(self) -> dict:
         return {
             "floor": self.floor,
             "walks": [w.name for w in self.walks],
             "skipped_walks": self.skipped_walks,
-            "scans": self.scans_kept,
-            "readings": self.readings_kept,
-            "mean_access_points_per_scan": self.readings_kept / max(1, self.scans_kept),
-            "duration_s": float(self._path.t[-1]),
-            "path_length_m": self._path.path_length_m,
-            "odometry_samples": len(self._path.t),
-            "skipped": dict(self.stats.skipped),
-            "drift_model": dict(vars(self.drift)),
-            "seed": self.seed,
+            **self._session_summary(),
         }
 
 
