@@ -24,6 +24,7 @@ from rich.table import Table
 from wifi_loop_closure.core.graph_io import write_g2o
 from wifi_loop_closure.core.tum import write_tum
 from wifi_loop_closure.eval import plots
+from wifi_loop_closure.eval.closure_csv import CLOSURE_COLUMNS, closure_fields
 from wifi_loop_closure.eval.ground_truth import interpolate_poses
 from wifi_loop_closure.eval.loop_metrics import (
     LoopEvaluation,
@@ -33,22 +34,7 @@ from wifi_loop_closure.eval.loop_metrics import (
 from wifi_loop_closure.eval.trajectory_metrics import aligned_position_errors, evaluate_trajectories
 from wifi_loop_closure.pipeline import PipelineResult
 
-CSV_COLUMNS = (
-    "from_id",
-    "to_id",
-    "from_stamp",
-    "to_stamp",
-    "dx",
-    "dy",
-    "dyaw",
-    "similarity",
-    "mean_residual_m",
-    "matched_pairs",
-    "backend_status",
-    "position_error_m",
-    "yaw_error_deg",
-    "is_true",
-)
+CSV_COLUMNS = (*CLOSURE_COLUMNS, "position_error_m", "yaw_error_deg", "is_true")
 # Every file `write_outputs` can write, with what it holds (`wifi-lc process --help`, `make demo`).
 OUTPUT_FILES = {
     "loop_closures.csv": "one row per verified closure, with its evaluation",
@@ -182,24 +168,7 @@ def write_closures_csv(path: Path, result: PipelineResult, ev: LoopEvaluation | 
                 )
             else:
                 terr = yerr = true = ""
-            w.writerow(
-                [
-                    lc.from_id,
-                    lc.to_id,
-                    f"{lc.from_stamp:.9f}",
-                    f"{lc.to_stamp:.9f}",
-                    f"{lc.dx:.4f}",
-                    f"{lc.dy:.4f}",
-                    f"{lc.dyaw:.5f}",
-                    f"{lc.similarity:.4f}",
-                    f"{lc.mean_residual_m:.4f}",
-                    lc.matched_pairs,
-                    status,
-                    terr,
-                    yerr,
-                    true,
-                ]
-            )
+            w.writerow([*closure_fields(lc, status), terr, yerr, true])
 
 
 def ground_truth_in_odometry_frame(gt_kf: np.ndarray, odom: np.ndarray) -> np.ndarray:

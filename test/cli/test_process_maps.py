@@ -11,23 +11,7 @@ import pytest
 
 from wifi_loop_closure.cli.main import main
 from wifi_loop_closure.core.map_store import load_map
-from wifi_loop_closure.eval.relocalisation import CSV_COLUMNS
-
-MAP_KEYS = {
-    "map_keyframes",
-    "map_sessions",
-    "relocalised",
-    "relocalisation_stamp_s",
-    "relocalisation_after_s",
-    "relocalisation_travel_m",
-    "relocalisation_error_m",
-    "relocalisation_wrong",
-    "inter_session_closures",
-    "inter_session_true_positives",
-    "inter_session_false_positives",
-    "inter_session_precision",
-    "ate_map_frame_m",
-}
+from wifi_loop_closure.eval.relocalisation import CSV_COLUMNS, SUMMARY_KEYS
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +78,7 @@ def test_second_session_relocalises_and_comes_out_in_the_map_frame(built, capsys
     printed = capsys.readouterr().out
     assert "ATE in the map frame" in printed
     s = json.loads((out / "summary.json").read_text())
-    assert MAP_KEYS <= set(s)
+    assert set(SUMMARY_KEYS) <= set(s)
     assert s["relocalised"] is True and s["relocalisation_wrong"] is False
     assert s["relocalisation_travel_m"] < 60.0
     assert s["relocalisation_error_m"] < 3.0

@@ -26,6 +26,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from wifi_loop_closure.core.alignment import RigidFit, fit_rigid_2d
+from wifi_loop_closure.eval.closure_csv import CLOSURE_COLUMNS, closure_fields
 from wifi_loop_closure.eval.loop_metrics import relative_pose_errors
 from wifi_loop_closure.pipeline import PipelineResult
 
@@ -34,21 +35,23 @@ SESSION_COLOR = "tab:blue"
 INTER_COLOR = "tab:purple"
 RELOC_COLOR = "tab:red"
 
-CSV_COLUMNS = (
-    "from_id",
-    "to_id",
-    "from_stamp",
-    "to_stamp",
-    "dx",
-    "dy",
-    "dyaw",
-    "similarity",
-    "mean_residual_m",
-    "matched_pairs",
-    "backend_status",
-    "translation_error_m",
-    "yaw_error_rad",
-    "is_true",
+CSV_COLUMNS = (*CLOSURE_COLUMNS, "translation_error_m", "yaw_error_rad", "is_true")
+# the summary.json keys `evaluate_session` writes (see the module docstring)
+SUMMARY_KEYS = (
+    "map_keyframes",
+    "map_sessions",
+    "relocalised",
+    "relocalisation_stamp_s",
+    "relocalisation_after_s",
+    "relocalisation_travel_m",
+    "relocalisation_error_m",
+    "relocalisation_wrong",
+    "inter_session_closures",
+    "inter_session_true_positives",
+    "inter_session_false_positives",
+    "inter_session_precision",
+    "ate_map_frame_m",
+    "map_to_ground_truth_residual_m",
 )
 
 
@@ -88,25 +91,7 @@ def evaluate_session(result: PipelineResult, gt_kf: np.ndarray) -> SessionEvalua
     """The map-related summary keys (see the module docstring)."""
     m = result.prior_map
     inter = [c for c, x in zip(result.closures, result.inter_session) if x]
-    out: dict = {
-        k: None
-        for k in (
-            "map_keyframes",
-            "map_sessions",
-            "relocalised",
-            "relocalisation_stamp_s",
-            "relocalisation_after_s",
-            "relocalisation_travel_m",
-            "relocalisation_error_m",
-            "relocalisation_wrong",
-            "inter_session_closures",
-            "inter_session_true_positives",
-            "inter_session_false_positives",
-            "inter_session_precision",
-            "ate_map_frame_m",
-            "map_to_ground_truth_residual_m",
-        )
-    }
+    out: dict = dict.fromkeys(SUMMARY_KEYS)
     errors = np.full((len(inter), 2), np.nan)
     true = np.zeros(len(inter), dtype=bool)
     if m is None:
@@ -174,17 +159,7 @@ def write_inter_session_csv(path: Path, result: PipelineResult, ev: SessionEvalu
             known = math.isfinite(t)
             w.writerow(
                 [
-                    c.from_id,
-                    c.to_id,
-                    f"{c.from_stamp:.9f}",
-                    f"{c.to_stamp:.9f}",
-                    f"{c.dx:.4f}",
-                    f"{c.dy:.4f}",
-                    f"{c.dyaw:.5f}",
-                    f"{c.similarity:.4f}",
-                    f"{c.mean_residual_m:.4f}",
-                    c.matched_pairs,
-                    status,
+                    *closure_fields(c, status),
                     f"{t:.4f}" if known else "",
                     f"{y:.5f}" if known else "",
                     int(ev.closure_true[n]) if known else "",
