@@ -4,14 +4,18 @@ rclpy's own signal handler shuts the context down at once, so a node could no lo
 what it still holds (the loop-closure node's last half-window). Here rclpy installs no
 handler; SIGINT/SIGTERM set a flag, the spin loop (short timeouts, so it notices) stops,
 each node's `finish()` runs while the context is still valid, and only then ROS shuts down.
+The flag is set up before the nodes are built: building them can take seconds on a loaded
+machine (imports, a scanner thread that already publishes), and a signal in that window must
+also end in a clean finish, not a KeyboardInterrupt.
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
@@ -29,15 +33,30 @@ def init(argv: Sequence[str] | None = None) -> list[str]:
     return remove_ros_args(argv)
 
 
-def spin(
-    nodes: Sequence[Node], multithreaded: bool = False, stop: threading.Event | None = None
-) -> None:
-    """Spin until a signal (or `stop`), then call each node's `finish()` and destroy it."""
-    stop = stop or threading.Event()
+@contextlib.contextmanager
+def stop_on_signals(stop: threading.Event) -> Iterator[threading.Event]:
+    """SIGINT/SIGTERM set `stop` while inside (main thread only: elsewhere Python has no
+    signal handlers); the previous handlers come back at the end."""
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def spin(
+    nodes: Sequence[Node], multithreaded: bool = False, stop: threading.Event | None = None
+) -> None:
+    """Spin until a signal (or `stop`), then call each node's `finish()` and destroy it."""
+    with stop_on_signals(stop or threading.Event()) as stop:
+        _spin(nodes, multithreaded, stop)
+
+
+def _spin(nodes: Sequence[Node], multithreaded: bool, stop: threading.Event) -> None:
     executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
     for n in nodes:
         executor.add_node(n)
@@ -55,8 +74,6 @@ def spin(
         executor.shutdown()
         for n in nodes:
             n.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def main_for(
@@ -65,15 +82,16 @@ def main_for(
     multithreaded: bool = False,
 ) -> int:
     """Console-script body: init, build nodes (a ParameterError is one clear line), spin."""
-    args = init(argv)
-    try:
+    with stop_on_signals(threading.Event()) as stop:
+        args = init(argv)
         try:
-            nodes = make_nodes(args)
-        except ParameterError as exc:
-            print(f"{args[0] if args else 'node'}: parameter error: {exc}", file=sys.stderr)
-            return 2
-        spin(nodes, multithreaded=multithreaded)
-        return 0
-    finally:
-        if rclpy.ok():
-            rclpy.shutdown()
+            try:
+                nodes = make_nodes(args)
+            except ParameterError as exc:
+                print(f"{args[0] if args else 'node'}: parameter error: {exc}", file=sys.stderr)
+                return 2
+            spin(nodes, multithreaded=multithreaded, stop=stop)  # at once if a signal came
+            return 0
+        finally:
+            if rclpy.ok():
+                rclpy.shutdown()
