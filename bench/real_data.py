@@ -302,16 +302,7 @@ def aggregate(rows: list[dict]) -> dict:
 
 
 # ------------------------------------------------------------------ output
-def _f(v, nd: int = 3) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return "—" if math.isnan(v) else f"{v:.{nd}f}"
-    return str(v)
+_f = wl.table_cell
 
 
 # The table shows these of a run's threshold report when it has them (the JSON keeps it all).

@@ -372,13 +372,7 @@ def aggregate(rows: list[dict]) -> dict:
 
 
 def _f(v, nd: int = 2) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
-    return f"{v:.{nd}f}"
+    return wl.table_cell(v, nd)
 
 
 HEADER = [

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import pickle
 import platform
@@ -284,6 +285,20 @@ def fmt(v, nd: int = 2) -> str:
         if abs(v) >= 1000:
             return f"{v:,.0f}"
         return f"{v:.{nd}f}"
+    return str(v)
+
+
+def table_cell(v, nd: int = 3) -> str:
+    """A value in the real-data and relocalisation reports: "—" for missing (None, NaN),
+    yes/no for a flag, floats to `nd` decimals."""
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "—" if math.isnan(v) else f"{v:.{nd}f}"
     return str(v)
 
 
