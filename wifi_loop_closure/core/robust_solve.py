@@ -17,6 +17,7 @@ Both need covariances that describe the real errors (docs/method.md "Honest unce
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import gtsam
@@ -49,16 +50,7 @@ def _factors(
             gtsam.noiseModel.Diagonal.Sigmas(np.array(prior_sigmas)),
         )
     )
-    for e in graph.odometry:
-        fg.add(
-            gtsam.BetweenFactorPose2(
-                e.from_id,
-                e.to_id,
-                _g(e.relative),
-                gtsam.noiseModel.Gaussian.Covariance(e.covariance),
-            )
-        )
-    for e in loops:
+    for e in itertools.chain(graph.odometry, loops):
         fg.add(
             gtsam.BetweenFactorPose2(
                 e.from_id,
