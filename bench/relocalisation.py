@@ -297,6 +297,14 @@ def default_config():
     return config_from_args(argparse.Namespace(params=None, set=[]))
 
 
+def error_rows(task: Task, error: str) -> list[dict]:
+    """A row per case of `task` that could not run, with `error` set."""
+    return [
+        dict({k: None for k in ROW_KEYS}, dataset=task.dataset, case=label, error=error)
+        for label, _ in task.sessions
+    ]
+
+
 def run_task(task: Task) -> list[dict]:
     """Rows of one map's cases; failures become rows with `error` set."""
     from wifi_loop_closure import pipeline, results
@@ -315,15 +323,7 @@ def run_task(task: Task) -> list[dict]:
         map_time = time.perf_counter() - started
     except Exception as exc:  # noqa: BLE001 - reported in the rows
         traceback.print_exc()
-        return [
-            dict(
-                {k: None for k in ROW_KEYS},
-                dataset=task.dataset,
-                case=label,
-                error=f"map: {type(exc).__name__}: {exc}",
-            )
-            for label, _ in task.sessions
-        ]
+        return error_rows(task, f"map: {type(exc).__name__}: {exc}")
     for label, src in task.sessions:
         row: dict = {k: None for k in ROW_KEYS}
         row.update(dataset=task.dataset, case=label, map_keyframes=len(wmap))
@@ -485,15 +485,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 got = fut.result()
             except Exception as exc:  # noqa: BLE001 - a crashed worker: rows with the error
-                got = [
-                    dict(
-                        {k: None for k in ROW_KEYS},
-                        dataset=t.dataset,
-                        case=label,
-                        error=f"worker: {exc}",
-                    )
-                    for label, _ in t.sessions
-                ]
+                got = error_rows(t, f"worker: {exc}")
             rows += got
             for r in got:
                 print(
