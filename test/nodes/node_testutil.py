@@ -29,6 +29,9 @@ from std_msgs.msg import String
 from timing import scaled
 
 from wifi_loop_closure import topics
+from wifi_loop_closure.core.messages import ns_from_stamp
+from wifi_loop_closure.core.types import AccessPointReading, Pose2
+from wifi_loop_closure.nodes.conversions import ROS
 from wifi_loop_closure.nodes.qos import FINGERPRINT_DEPTH, ODOM_DEPTH, input_qos, latched_qos
 
 _HELD: dict[int, tuple[int, int]] = {}  # offset -> (domain, fd of its lock)
@@ -210,6 +213,39 @@ def loop_closure_inputs(t: Probe, odom_topic: str = topics.ODOM) -> tuple[Publis
     return odom, fp
 
 
+# four access points, for tests that need a valid fingerprint and don't care which
+READINGS = [AccessPointReading(f"aa:bb:cc:dd:ee:{i:02x}", -45.0 - 5 * i) for i in range(4)]
+
+
+def odom_msg(stamp: float, x: float, yaw: float = 0.0) -> Odometry:
+    """nav_msgs/Odometry at (x, 0, yaw) in frame odom, stamped `stamp` (s)."""
+    m = Odometry()
+    m.header.stamp = ROS.time_at(stamp)
+    m.header.frame_id = "odom"
+    m.pose.pose = ROS.pose(Pose2(x, 0.0, yaw))
+    return m
+
+
+def fingerprint_msg(stamp: float, readings=READINGS):
+    """A WifiFingerprint of `readings` stamped `stamp` (s), source "test", frame "wifi"."""
+    return ROS.fingerprint(ns_from_stamp(stamp), readings, "test", "wifi")
+
+
+def connect_to_loop_closure_node(
+    pr: Probe, timeout_s: float = 30.0
+) -> tuple[Publisher, Publisher, dict]:
+    """Publishers of the loop-closure node's inputs and its status (kept up to date), once
+    the node has subscribed to both inputs and reported (it is up)."""
+    odom, fp = loop_closure_inputs(pr)
+    status = pr.status(topics.LOOP_STATUS)
+    up = pr.spin_until(
+        lambda: odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status,
+        timeout_s,
+    )
+    assert up, "loop_closure_node did not come up"
+    return odom, fp, status
+
+
 def wifi_lc(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
     """`wifi-lc ARGS` (the CLI, as a module), checked, its output captured."""
     return subprocess.run(
@@ -265,26 +301,29 @@ def log_tails(logs: Mapping[str, IO[str]], n: int = 40) -> dict[str, list[str]]:
     return out
 
 
-def start_replay(bag: Path, domain: int, rate: float, wait_s: float = 30.0) -> subprocess.Popen:
-    """`wifi-lc replay BAG` of odometry and fingerprints onto `domain` at `rate`, once the
-    nodes subscribe (at most scaled(wait_s)); its JSON summary is the last stderr line."""
+def start_wifi_lc(domain: int, *args: str) -> subprocess.Popen:
+    """`wifi-lc ARGS` in the background on `domain`, stdout and stderr piped (text)."""
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.cli.main",
-            "replay",
-            str(bag),
-            "--rate",
-            str(rate),
-            "--topics",
-            topics.ODOM,
-            topics.FINGERPRINT,
-            "--wait-for-subscribers",
-            str(scaled(wait_s)),
-        ],
+        [sys.executable, "-m", "wifi_loop_closure.cli.main", *args],
         env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+    )
+
+
+def start_replay(bag: Path, domain: int, rate: float, wait_s: float = 30.0) -> subprocess.Popen:
+    """`wifi-lc replay BAG` of odometry and fingerprints onto `domain` at `rate`, once the
+    nodes subscribe (at most scaled(wait_s)); its JSON summary is the last stderr line."""
+    return start_wifi_lc(
+        domain,
+        "replay",
+        str(bag),
+        "--rate",
+        str(rate),
+        "--topics",
+        topics.ODOM,
+        topics.FINGERPRINT,
+        "--wait-for-subscribers",
+        str(scaled(wait_s)),
     )

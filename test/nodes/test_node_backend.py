@@ -45,6 +45,15 @@ def _kf(i, x, y, yaw=0.0, travelled=None):
     )
 
 
+def _publish_drifting_square(kf_pub):
+    """Keyframes 0..8 round a 10 m square with drift: keyframe 8 should be back at 0 but
+    odometry says (0.8, 0.6)."""
+    corners = [(0, 0), (5, 0), (10, 0), (10, 5), (10, 10), (5, 10), (0, 10), (0, 5)]
+    for i, (x, y) in enumerate(corners):
+        kf_pub.publish(_kf(i, x + 0.1 * i, y + 0.075 * i, travelled=5.0 * i))
+    kf_pub.publish(_kf(8, 0.8, 0.6, travelled=40.0))
+
+
 @pytest.mark.timing
 def test_backend_node_corrects_the_path_and_counts_bad_input():
     with ros_context(domain_id(70)) as ctx:
@@ -73,11 +82,7 @@ def test_backend_node_corrects_the_path_and_counts_bad_input():
             lambda: kf_pub.get_subscription_count() > 0 and lc_pub.get_subscription_count() > 0,
             10,
         )
-        # a square with drift: keyframe 8 should be back at 0 but odometry says (0.8, 0.6)
-        corners = [(0, 0), (5, 0), (10, 0), (10, 5), (10, 10), (5, 10), (0, 10), (0, 5)]
-        for i, (x, y) in enumerate(corners):
-            kf_pub.publish(_kf(i, x + 0.1 * i, y + 0.075 * i, travelled=5.0 * i))
-        kf_pub.publish(_kf(8, 0.8, 0.6, travelled=40.0))
+        _publish_drifting_square(kf_pub)
         kf_pub.publish(_kf(9, math.nan, 0.0, travelled=45.0))  # NaN pose: skipped
         kf_pub.publish(_kf(5, 1.0, 1.0, travelled=50.0))  # repeated id: skipped
         good = LoopClosure(0, 8, 10.0, 18.0, 0.0, 0.0, 0.0, np.diag([0.01, 0.01, 0.001]))
@@ -181,10 +186,7 @@ def test_map_to_odom_at_a_fixed_rate_and_markers_of_the_optimised_graph():
                 lambda: kf_pub.get_subscription_count() > 0 and lc_pub.get_subscription_count() > 0,
                 10,
             )
-            corners = [(0, 0), (5, 0), (10, 0), (10, 5), (10, 10), (5, 10), (0, 10), (0, 5)]
-            for i, (x, y) in enumerate(corners):
-                kf_pub.publish(_kf(i, x + 0.1 * i, y + 0.075 * i, travelled=5.0 * i))
-            kf_pub.publish(_kf(8, 0.8, 0.6, travelled=40.0))
+            _publish_drifting_square(kf_pub)
             lc_pub.publish(
                 conv.ROS.loop_closure(
                     LoopClosure(0, 8, 10.0, 18.0, 0.0, 0.0, 0.0, np.diag([0.01, 0.01, 0.001])),

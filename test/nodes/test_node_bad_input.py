@@ -10,29 +10,30 @@ pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from nav_msgs.msg import Odometry
-from node_testutil import domain_id, loop_closure_inputs, probe, start_node, stop
+from node_testutil import (
+    READINGS,
+    connect_to_loop_closure_node,
+    domain_id,
+    fingerprint_msg,
+    odom_msg,
+    probe,
+    start_node,
+    stop,
+)
 
 from wifi_loop_closure import topics
-from wifi_loop_closure.core.messages import ns_from_stamp
-from wifi_loop_closure.core.types import AccessPointReading, Pose2
-from wifi_loop_closure.nodes import conversions as conv
+from wifi_loop_closure.core.types import AccessPointReading
 from wifi_loop_closure.nodes import qos
 from wifi_loop_closure_msgs.msg import Keyframe
 
-GOOD = [AccessPointReading(f"aa:bb:cc:dd:ee:{i:02x}", -45.0 - 5 * i) for i in range(4)]
+GOOD = READINGS
 
 
 def _fp(stamp, readings):
-    return conv.ROS.fingerprint(ns_from_stamp(stamp), readings, "test", "wifi")
+    return fingerprint_msg(stamp, readings)
 
 
-def _odom(stamp, x, yaw=0.0):
-    m = Odometry()
-    m.header.stamp = conv.ROS.time_at(stamp)
-    m.header.frame_id = "odom"
-    m.pose.pose = conv.ROS.pose(Pose2(x, 0.0, yaw))
-    return m
+_odom = odom_msg
 
 
 @pytest.mark.timing
@@ -51,8 +52,7 @@ def test_bad_input_is_counted_logged_once_and_survived():
     diag_messages: list = []
     try:
         with probe(dom, "bad_input_tester") as pr:
-            odom, fp = loop_closure_inputs(pr)
-            status = pr.status(topics.LOOP_STATUS)
+            odom, fp, status = connect_to_loop_closure_node(pr)
             keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
             pr.node.create_subscription(
                 DiagnosticArray,
@@ -68,12 +68,6 @@ def test_bad_input_is_counted_logged_once_and_survived():
             def kfr():
                 return status.get("counters", {}).get("keyframer", {})
 
-            assert pr.spin_until(
-                lambda: (
-                    odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
-                ),
-                30,
-            ), "loop_closure_node did not come up"
             # A: fingerprints with no odometry at all
             fp.publish(_fp(100.0, GOOD))
             fp.publish(_fp(103.0, GOOD))  # both wait max_wait_s of the node's clock, then go
@@ -152,8 +146,7 @@ def test_a_burst_that_overflows_the_queue_is_counted():
     burst = 3000
     try:
         with probe(dom, "burst_tester") as pr:
-            _odom_pub, fp = loop_closure_inputs(pr)
-            status = pr.status(topics.LOOP_STATUS)
+            _odom_pub, fp, status = connect_to_loop_closure_node(pr)
 
             def seen():
                 c = status.get("counters", {})
@@ -162,9 +155,6 @@ def test_a_burst_that_overflows_the_queue_is_counted():
                     c.get("node", {}).get("fingerprints_lost_before_callback", 0),
                 )
 
-            assert pr.spin_until(lambda: fp.get_subscription_count() > 0 and status, 30), (
-                "loop_closure_node did not come up"
-            )
             msg = _fp(100.0, GOOD)
             fp.publish(msg)  # the node knows the stream before the burst
             assert pr.spin_until(lambda: seen()[0] == 1, 15), seen()

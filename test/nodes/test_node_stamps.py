@@ -9,26 +9,26 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("wifi_loop_closure_msgs.msg")
 
-from nav_msgs.msg import Odometry
-from node_testutil import domain_id, loop_closure_inputs, probe, start_node, stop
+from node_testutil import (
+    READINGS,
+    connect_to_loop_closure_node,
+    domain_id,
+    fingerprint_msg,
+    odom_msg,
+    probe,
+    start_node,
+    stop,
+)
 
 from wifi_loop_closure import topics
 from wifi_loop_closure.core.keyframer import Keyframer
-from wifi_loop_closure.core.messages import ns_from_stamp, stamp_seconds
-from wifi_loop_closure.core.types import AccessPointReading, OdometrySample, Pose2
-from wifi_loop_closure.nodes import conversions as conv
+from wifi_loop_closure.core.messages import stamp_seconds
+from wifi_loop_closure.core.types import OdometrySample
 from wifi_loop_closure.nodes import qos
 from wifi_loop_closure_msgs.msg import Keyframe
 
-GOOD = [AccessPointReading(f"aa:bb:cc:dd:ee:{i:02x}", -45.0 - 5 * i) for i in range(4)]
-
-
-def _odom(stamp, x):
-    m = Odometry()
-    m.header.stamp = conv.ROS.time_at(stamp)
-    m.header.frame_id = "odom"
-    m.pose.pose = conv.ROS.pose(Pose2(x, 0.0, 0.0))
-    return m
+GOOD = READINGS
+_odom = odom_msg
 
 
 def _clean(t0):
@@ -76,15 +76,8 @@ def test_one_far_stamp_each_way_on_each_stream_is_ignored_live():
     proc = start_node("loop_closure_node", dom, params={"ros.status_period_s": 0.2})
     try:
         with probe(dom, "stamp_tester") as pr:
-            odom, fp = loop_closure_inputs(pr)
-            status = pr.status(topics.LOOP_STATUS)
+            odom, fp, status = connect_to_loop_closure_node(pr)
             keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
-            assert pr.spin_until(
-                lambda: (
-                    odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
-                ),
-                30,
-            ), "loop_closure_node did not come up"
 
             def counters(group):
                 return status.get("counters", {}).get(group, {})
@@ -93,7 +86,7 @@ def test_one_far_stamp_each_way_on_each_stream_is_ignored_live():
                 if kind == "odom":
                     odom.publish(_odom(t, x))
                 else:
-                    fp.publish(conv.ROS.fingerprint(ns_from_stamp(t), GOOD, "test", "wifi"))
+                    fp.publish(fingerprint_msg(t))
                 time.sleep(0.001)  # well inside the queue depths either way
             assert pr.spin_until(
                 lambda: len(keyframes) >= len(want) and sum(counters("stamps").values()) == 4,
@@ -129,15 +122,8 @@ def test_a_stream_that_jumps_back_for_good_starts_a_new_session_live():
     )
     try:
         with probe(dom, "jump_tester") as pr:
-            odom, fp = loop_closure_inputs(pr)
-            status = pr.status(topics.LOOP_STATUS)
+            odom, fp, status = connect_to_loop_closure_node(pr)
             keyframes = pr.collect(Keyframe, topics.KEYFRAMES, qos.history_qos())
-            assert pr.spin_until(
-                lambda: (
-                    odom.get_subscription_count() > 0 and fp.get_subscription_count() > 0 and status
-                ),
-                30,
-            ), "loop_closure_node did not come up"
             for n, part in enumerate((first, again)):
                 # the whole first pass is in before the loop (what lags behind a jump is
                 # dropped as the previous session's: core/stamps.py)
@@ -145,7 +131,7 @@ def test_a_stream_that_jumps_back_for_good_starts_a_new_session_live():
                     if kind == "odom":
                         odom.publish(_odom(t, x))
                     else:
-                        fp.publish(conv.ROS.fingerprint(ns_from_stamp(t), GOOD, "test", "wifi"))
+                        fp.publish(fingerprint_msg(t))
                     time.sleep(0.001)
                 assert pr.spin_until(lambda n=n: len(keyframes) >= (n + 1) * want, 20), (
                     len(keyframes),

@@ -20,7 +20,7 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 import rclpy
 from nav_msgs.msg import Odometry
-from node_testutil import domain_id, ros_context, spin_for, spin_until
+from node_testutil import domain_id, ros_context, spin_for, spin_until, start_wifi_lc
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -63,23 +63,7 @@ def bag(tmp_path_factory):
 
 
 def _replay(bag, dom, *args):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom))
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "wifi_loop_closure.cli.main",
-            "replay",
-            str(bag),
-            "--wait-for-subscribers",
-            str(scaled(20)),
-            *args,
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    return start_wifi_lc(dom, "replay", str(bag), "--wait-for-subscribers", str(scaled(20)), *args)
 
 
 class Listener:
@@ -375,22 +359,14 @@ def test_wait_for_subscribers_does_not_wait_for_an_unconsumed_topic(bag_with_gro
     dom = domain_id(34)
     with ros_context(dom) as ctx:
         ls = Listener(ctx)
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "wifi_loop_closure.cli.main",
-                "replay",
-                str(bag_with_ground_truth),
-                "--wait-for-subscribers",
-                "3600",
-                "--clock",
-                "0",
-            ],
-            env=dict(os.environ, ROS_DOMAIN_ID=str(dom)),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+        proc = start_wifi_lc(
+            dom,
+            "replay",
+            str(bag_with_ground_truth),
+            "--wait-for-subscribers",
+            "3600",
+            "--clock",
+            "0",
         )
         try:
             assert spin_until(ls.ex, lambda: proc.poll() is not None, 40), "still waiting"
@@ -418,25 +394,17 @@ def test_wait_topics_waits_for_each_listed_topic(bag_with_ground_truth):
         node.create_subscription(
             Odometry, "/odom", lambda m: odom.append(time.monotonic()), qos.replay_qos(1000)
         )
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "wifi_loop_closure.cli.main",
-                "replay",
-                str(bag_with_ground_truth),
-                "--wait-for-subscribers",
-                "120",
-                "--clock",
-                "0",
-                "--wait-topics",
-                "/odom",
-                "/wifi/fingerprint",
-            ],
-            env=dict(os.environ, ROS_DOMAIN_ID=str(dom)),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+        proc = start_wifi_lc(
+            dom,
+            "replay",
+            str(bag_with_ground_truth),
+            "--wait-for-subscribers",
+            "120",
+            "--clock",
+            "0",
+            "--wait-topics",
+            "/odom",
+            "/wifi/fingerprint",
         )
         try:
             spin_for(ex, 3.0)
