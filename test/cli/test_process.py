@@ -28,13 +28,9 @@ REQUIRED_SUMMARY_KEYS = {
 
 
 @pytest.fixture(scope="module")
-def sim_bag(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sim")
+def sim_bag(simulated_bag):
     # 400 s of the default building: long enough for revisits 50 m of travel apart
-    assert (
-        main(["simulate", "--out", str(out), "--seed", "3", "--duration-s", "400", "--quiet"]) == 0
-    )
-    return out / "sim"
+    return simulated_bag(400)
 
 
 def _one_line_error(capsys, fragment):
@@ -102,25 +98,20 @@ def test_process_help_names_every_input_type_and_output(capsys):
         assert name in text, name
 
 
+def _process(bag, out, *settings):
+    """`wifi-lc process BAG --out OUT --set S ...`; its summary.json."""
+    sets = [a for setting in settings for a in ("--set", setting)]
+    assert main(["process", str(bag), "--out", str(out), "--quiet", *sets]) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
 def test_parameters_reach_the_pipeline(sim_bag, tmp_path, capsys):
-    out = tmp_path / "strict"
-    assert (
-        main(
-            [
-                "process",
-                str(sim_bag),
-                "--out",
-                str(out),
-                "--quiet",
-                "--set",
-                "detection.threshold_mode=fixed",
-                "--set",
-                "detection.min_similarity=0.99",
-            ]
-        )
-        == 0
+    summary = _process(
+        sim_bag,
+        tmp_path / "strict",
+        "detection.threshold_mode=fixed",
+        "detection.min_similarity=0.99",
     )
-    summary = json.loads((out / "summary.json").read_text())
     assert summary["parameters"]["detection.min_similarity"] == 0.99
     assert summary["loop_closures"] == 0
     assert summary["thresholds"]["mode"] == "fixed"
@@ -128,22 +119,7 @@ def test_parameters_reach_the_pipeline(sim_bag, tmp_path, capsys):
 
 
 def test_summary_says_which_thresholds_the_run_chose(sim_bag, tmp_path):
-    out = tmp_path / "adaptive"
-    assert (
-        main(
-            [
-                "process",
-                str(sim_bag),
-                "--out",
-                str(out),
-                "--quiet",
-                "--set",
-                "detection.threshold_mode=adaptive",
-            ]
-        )
-        == 0
-    )
-    th = json.loads((out / "summary.json").read_text())["thresholds"]
+    th = _process(sim_bag, tmp_path / "adaptive", "detection.threshold_mode=adaptive")["thresholds"]
     assert th["mode"] == "adaptive"
     assert th["near_pairs"] > 0 and th["far_pairs"] > 0
     # derived from the run: between its look-alike level and its same-place level

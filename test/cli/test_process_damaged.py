@@ -12,12 +12,8 @@ from wifi_loop_closure.cli.main import main
 
 
 @pytest.fixture(scope="module")
-def bag(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sim")
-    assert (
-        main(["simulate", "--out", str(out), "--seed", "3", "--duration-s", "200", "--quiet"]) == 0
-    )
-    return out / "sim"
+def bag(simulated_bag):
+    return simulated_bag(200)
 
 
 def _cut(bag, dst, fraction):

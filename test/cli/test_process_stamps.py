@@ -16,13 +16,9 @@ NS = 10**9
 
 
 @pytest.fixture(scope="module")
-def clean(tmp_path_factory):
-    out = tmp_path_factory.mktemp("clean")
-    assert (
-        main(["simulate", "--out", str(out), "--seed", "3", "--duration-s", "300", "--quiet"]) == 0
-    )
-    bag = out / "sim"
-    res = out / "res"
+def clean(tmp_path_factory, simulated_bag):
+    bag = simulated_bag(300)
+    res = tmp_path_factory.mktemp("clean") / "res"
     assert main(["process", str(bag), "--out", str(res), "--quiet"]) == 0
     return bag, _results(res)
 

@@ -19,16 +19,11 @@ from wifi_loop_closure.dataloaders.ipin2023 import (
     to_local_metres,
     trials,
 )
-from wifi_loop_closure.dataloaders.synthetic_odometry import DriftModel
+from wifi_loop_closure.dataloaders.synthetic_odometry import NO_DRIFT, DriftModel
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared"
 IPIN = SHARED / "datasets" / "ipin2023_track3"
-EXACT = DriftModel(
-    scale_bias=0.0,
-    heading_drift_deg_per_s=0.0,
-    translation_noise_m_per_sqrt_m=0.0,
-    heading_noise_rad_per_sqrt_s=0.0,
-)
+EXACT = NO_DRIFT
 LAT0, LON0 = 49.4609, 11.1105
 M_PER_DEG_LAT = math.radians(1.0) * 6371008.8
 

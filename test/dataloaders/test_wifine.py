@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from wifi_loop_closure.core.events import FingerprintEvent, GroundTruthEvent, OdometryEvent
 from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
-from wifi_loop_closure.dataloaders.synthetic_odometry import DriftModel
+from wifi_loop_closure.dataloaders.synthetic_odometry import NO_DRIFT, DriftModel
 from wifi_loop_closure.dataloaders.wifine import (
     WifineLoader,
     ap_bssid,
@@ -22,12 +22,7 @@ from wifi_loop_closure.dataloaders.wifine import (
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared"
 WIFINE = SHARED / "datasets" / "wifine"
-EXACT = DriftModel(
-    scale_bias=0.0,
-    heading_drift_deg_per_s=0.0,
-    translation_noise_m_per_sqrt_m=0.0,
-    heading_noise_rad_per_sqrt_s=0.0,
-)
+EXACT = NO_DRIFT
 N_AP = 6
 HEADER = [str(k) for k in range(N_AP)] + ["num_visible_APs", "timestamp", "x", "y", "z", "floorID"]
 

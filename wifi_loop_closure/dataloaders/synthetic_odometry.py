@@ -50,6 +50,15 @@ class DriftModel:
             raise LoaderError("odometry noise levels must be >= 0")
 
 
+# Odometry that is the ground truth resampled: for checking a loader's geometry and for tests.
+NO_DRIFT = DriftModel(
+    scale_bias=0.0,
+    heading_drift_deg_per_s=0.0,
+    translation_noise_m_per_sqrt_m=0.0,
+    heading_noise_rad_per_sqrt_s=0.0,
+)
+
+
 def wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
