@@ -353,12 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         kw["profile_to"] = out_dir / "detection_profile.txt"
     res = run(**kw)
-    res["smoke"] = args.smoke
-    res["profiled"] = bool(args.profile)
-    report(res)
-    name = NAME + ("_profiled" if args.profile else "")
-    print(f"wrote {wl.write_json(name, res, args.out)}")
-    return 0
+    return wl.finish_profiled_run(NAME, res, args, report)
 
 
 if __name__ == "__main__":

@@ -112,12 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     duration = 120.0 if args.smoke else args.duration_s
     out_dir = args.out or wl.RESULTS
     res = run(duration, out_dir / "offline_profile.txt" if args.profile else None)
-    res["smoke"] = args.smoke
-    res["profiled"] = bool(args.profile)
-    report(res)
-    name = NAME + ("_profiled" if args.profile else "")
-    print(f"wrote {wl.write_json(name, res, args.out)}")
-    return 0
+    return wl.finish_profiled_run(NAME, res, args, report)
 
 
 if __name__ == "__main__":

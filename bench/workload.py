@@ -313,6 +313,16 @@ def print_table(title: str, header: Sequence[str], rows: Sequence[Sequence]) -> 
         print("  ".join(c.rjust(w) for c, w in zip(r, widths)))
 
 
+def finish_profiled_run(name: str, res: dict, args, report) -> int:
+    """The end of a bench script that can run under a profiler: mark the run, print its table
+    (`report`), write its JSON (`<name>_profiled.json` for a profiled run); main's exit code."""
+    res["smoke"] = args.smoke
+    res["profiled"] = bool(args.profile)
+    report(res)
+    print(f"wrote {write_json(name + ('_profiled' if args.profile else ''), res, args.out)}")
+    return 0
+
+
 def write_json(name: str, data: dict, out_dir: Path | None = None) -> Path:
     out_dir = out_dir or RESULTS
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -5,6 +5,7 @@ import csv
 import json
 
 import pytest
+from cli_testutil import one_line_error
 
 from wifi_loop_closure.cli.main import main
 from wifi_loop_closure.results import CSV_COLUMNS, OUTPUT_FILES
@@ -31,14 +32,6 @@ REQUIRED_SUMMARY_KEYS = {
 def sim_bag(simulated_bag):
     # 400 s of the default building: long enough for revisits 50 m of travel apart
     return simulated_bag(400)
-
-
-def _one_line_error(capsys, fragment):
-    err = capsys.readouterr().err
-    assert fragment in err, err
-    assert "Traceback" not in err
-    assert err.strip().count("\n") == 0, err
-    return err
 
 
 def test_process_end_to_end(sim_bag, tmp_path, capsys):
@@ -139,24 +132,24 @@ def test_summary_says_which_thresholds_the_run_chose(sim_bag, tmp_path):
 )
 def test_process_user_errors(sim_bag, tmp_path, capsys, extra, fragment):
     assert main(["process", str(sim_bag), "--out", str(tmp_path / "o"), "--quiet", *extra]) == 2
-    _one_line_error(capsys, fragment)
+    one_line_error(capsys, fragment)
 
 
 def test_missing_topic_lists_what_the_bag_has(sim_bag, tmp_path, capsys):
     assert main(["process", str(sim_bag), "--out", str(tmp_path), "--odom-topic", "/x"]) == 2
-    err = _one_line_error(capsys, "/x")
+    err = one_line_error(capsys, "/x")
     assert "/wifi/fingerprint" in err
 
 
 def test_missing_source(tmp_path, capsys):
     assert main(["process", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys, "no such bag or dataset folder")
+    one_line_error(capsys, "no such bag or dataset folder")
 
 
 def test_not_a_bag(tmp_path, capsys):
     (tmp_path / "folder").mkdir()
     assert main(["process", str(tmp_path / "folder"), "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys, "folder")
+    one_line_error(capsys, "folder")
 
 
 def test_empty_bag(tmp_path, capsys):
@@ -167,13 +160,13 @@ def test_empty_bag(tmp_path, capsys):
         w.add_topic("/odom", "nav_msgs/msg/Odometry")
         w.add_topic("/wifi/fingerprint", "wifi_loop_closure_msgs/msg/WifiFingerprint")
     assert main(["process", str(bag), "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys, "empty")
+    one_line_error(capsys, "empty")
 
 
 def test_malformed_dataset_folder(tmp_path, capsys):
     (tmp_path / "ds" / "wifi_waypoint").mkdir(parents=True)
     assert main(["process", str(tmp_path / "ds"), "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys, "not an MS ILC 2020 folder")
+    one_line_error(capsys, "not an MS ILC 2020 folder")
 
 
 def test_demo_runs_the_main_job(tmp_path, capsys):
@@ -213,6 +206,6 @@ def test_all_nan_odometry_names_the_non_finite_poses(tmp_path, capsys):
             if k % 10 == 0:
                 w.write("/wifi/fingerprint", ns, BAG.fingerprint(ns, readings, "t"))
     assert main(["process", str(bag), "--out", str(tmp_path / "o"), "--quiet"]) == 2
-    err = _one_line_error(capsys, "no usable odometry")
+    err = one_line_error(capsys, "no usable odometry")
     assert "non-finite pose on /odom: 600 messages" in err
     assert err.index("non-finite pose") < err.index("skip_wait_expired")

@@ -6,6 +6,7 @@ import json
 import shutil
 
 import pytest
+from cli_testutil import one_line_error
 
 from wifi_loop_closure.cli.errors import DAMAGED_INPUT_EXIT_CODE
 from wifi_loop_closure.cli.main import main
@@ -22,14 +23,6 @@ def _cut(bag, dst, fraction):
     data = mcap.read_bytes()
     mcap.write_bytes(data[: int(len(data) * fraction)])
     return dst, mcap
-
-
-def _one_line_error(capsys, fragment):
-    err = capsys.readouterr().err
-    assert fragment in err, err
-    assert "Traceback" not in err
-    assert err.strip().count("\n") == 0, err
-    return err
 
 
 def test_damaged_input_exit_code_is_distinct():
@@ -74,7 +67,7 @@ def test_nothing_readable_points_to_mcap_recover(bag, tmp_path, capsys):
     _, mcap = _cut(bag, tmp_path / "cut", 0.0)
     mcap.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 5)  # the magic, then garbage
     assert main(["process", str(mcap), "--out", str(tmp_path / "o"), "--quiet"]) == 2
-    _one_line_error(capsys, "mcap recover")
+    one_line_error(capsys, "mcap recover")
 
 
 @pytest.mark.parametrize(
@@ -92,4 +85,4 @@ def test_a_garbage_metadata_yaml_is_one_line(bag, tmp_path, capsys, garbage):
     shutil.copytree(bag, dst)
     (dst / "metadata.yaml").write_bytes(garbage)
     assert main(["process", str(dst), "--out", str(tmp_path / "o"), "--quiet"]) == 2
-    _one_line_error(capsys, "metadata")
+    one_line_error(capsys, "metadata")

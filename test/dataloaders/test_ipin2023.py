@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from events_testutil import split_events
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from wifi_loop_closure.core.events import FingerprintEvent, GroundTruthEvent, OdometryEvent
 from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
 from wifi_loop_closure.dataloaders.ipin2023 import (
     Ipin2023Loader,
@@ -84,22 +84,6 @@ def tiny(tmp_path):
     return tmp_path
 
 
-def _events(loader):
-    ev = list(loader)
-    odo = np.array(
-        [
-            [e.stamp, e.sample.x, e.sample.y, e.sample.yaw]
-            for e in ev
-            if isinstance(e, OdometryEvent)
-        ]
-    )
-    gt = np.array(
-        [[e.stamp, e.pose.x, e.pose.y, e.pose.yaw] for e in ev if isinstance(e, GroundTruthEvent)]
-    )
-    fps = [e for e in ev if isinstance(e, FingerprintEvent)]
-    return ev, odo, gt, fps
-
-
 def test_detected_from_folder(tiny, tmp_path):
     assert is_ipin2023(tiny) and is_ipin2023(tiny / "logs")
     (tmp_path / "other").mkdir()
@@ -114,7 +98,7 @@ def test_counts_and_format_errors(tiny):
     assert sk["other_line_type"] == 1
     assert sk["scan_outside_landmarks"] == 2
     assert sk["duplicate_bssid_in_scan"] == 1
-    _, _, _, fps = _events(loader)
+    _, _, _, fps = split_events(loader)
     assert [len(f.readings) for f in fps] == [2, 1]
     first = {r.bssid: r for r in fps[0].readings}
     assert first["20:23:00:00:00:02"].rssi_dbm == -60  # the stronger duplicate
@@ -125,7 +109,7 @@ def test_counts_and_format_errors(tiny):
 
 def test_ground_truth_interpolated_and_heading_held_through_stop(tiny):
     loader = Ipin2023Loader(tiny, 2, [1], drift=EXACT)
-    ev, odo, gt, _ = _events(loader)
+    ev, odo, gt, _ = split_events(loader)
     assert all(a.stamp <= b.stamp for a, b in zip(ev, ev[1:]))
     assert gt[0, 0] == pytest.approx(10.0) and gt[-1, 0] == pytest.approx(55.0)
     at = lambda t: gt[np.argmin(np.abs(gt[:, 0] - t))]  # noqa: E731
@@ -142,7 +126,7 @@ def test_repetitions_chained_and_odometry_drifts_across_joins(tiny):
         tiny, 2, [1, 2, 3], drift=DriftModel(scale_bias=0.1, heading_drift_deg_per_s=0.5), seed=3
     )
     assert loader.name == "ipin2023_t02_r010203"
-    ev, odo, gt, fps = _events(loader)
+    ev, odo, gt, fps = split_events(loader)
     assert all(a.stamp <= b.stamp for a, b in zip(ev, ev[1:]))
     assert len(fps) == 4
     # gaps between repetitions: no ground truth there, odometry continuous through them
@@ -158,9 +142,9 @@ def test_repetitions_chained_and_odometry_drifts_across_joins(tiny):
 
 
 def test_seed_repeats_and_differs(tiny):
-    a = _events(Ipin2023Loader(tiny, 2, seed=1))[1]
-    b = _events(Ipin2023Loader(tiny, 2, seed=1))[1]
-    c = _events(Ipin2023Loader(tiny, 2, seed=2))[1]
+    a = split_events(Ipin2023Loader(tiny, 2, seed=1))[1]
+    b = split_events(Ipin2023Loader(tiny, 2, seed=1))[1]
+    c = split_events(Ipin2023Loader(tiny, 2, seed=2))[1]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
@@ -238,6 +222,6 @@ def test_real_trials():
     assert s["repetitions"] == [1, 2, 3, 4] and s["floors"] == [0]
     assert "malformed_line" not in s["skipped"]
     assert s["scans"] > 100 and 2 <= s["mean_access_points_per_scan"] <= 39
-    ev, odo, gt, fps = _events(loader)
+    ev, odo, gt, fps = split_events(loader)
     assert len(fps) == s["scans"]
     assert np.ptp(gt[:, 1]) < 100 and np.ptp(gt[:, 2]) < 100  # route spans tens of metres

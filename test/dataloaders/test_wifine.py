@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from events_testutil import split_events
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from wifi_loop_closure.core.events import FingerprintEvent, GroundTruthEvent, OdometryEvent
 from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
 from wifi_loop_closure.dataloaders.synthetic_odometry import NO_DRIFT, DriftModel
 from wifi_loop_closure.dataloaders.wifine import (
@@ -88,21 +88,6 @@ def tiny(tmp_path):
     return tmp_path / "wifine"
 
 
-def _events(loader):
-    ev = list(loader)
-    odo = np.array(
-        [
-            [e.stamp, e.sample.x, e.sample.y, e.sample.yaw]
-            for e in ev
-            if isinstance(e, OdometryEvent)
-        ]
-    )
-    gt = np.array(
-        [[e.stamp, e.pose.x, e.pose.y, e.pose.yaw] for e in ev if isinstance(e, GroundTruthEvent)]
-    )
-    return ev, odo, gt, [e for e in ev if isinstance(e, FingerprintEvent)]
-
-
 def test_detected_and_listed(tiny, tmp_path):
     assert is_wifine(tiny) and is_wifine(tiny / "train")
     (tmp_path / "nothing").mkdir()
@@ -120,7 +105,7 @@ def test_detected_and_listed(tiny, tmp_path):
 
 def test_keys_are_ap_columns_and_minus_100_is_not_heard(tiny):
     loader = WifineLoader(tiny, 4, [1], drift=EXACT)
-    _, _, _, fps = _events(loader)
+    _, _, _, fps = split_events(loader)
     assert len(fps) == 12
     assert {r.bssid for r in fps[0].readings} == {ap_bssid(0), ap_bssid(2)}
     assert ap_bssid(2) == "00:00:00:00:00:02" and ap_bssid(300) == "00:00:00:00:01:2c"
@@ -129,7 +114,7 @@ def test_keys_are_ap_columns_and_minus_100_is_not_heard(tiny):
 
 
 def test_ground_truth_per_scan_heading_from_motion_held_through_stop(tiny):
-    ev, odo, gt, fps = _events(WifineLoader(tiny, 4, [1], drift=EXACT))
+    ev, odo, gt, fps = split_events(WifineLoader(tiny, 4, [1], drift=EXACT))
     assert all(a.stamp <= b.stamp for a, b in zip(ev, ev[1:]))
     at = lambda t: gt[np.argmin(np.abs(gt[:, 0] - t))]  # noqa: E731
     assert at(4.0)[1:3] == pytest.approx([4.0, 0.0])  # the given position at a scan
@@ -143,7 +128,7 @@ def test_ground_truth_per_scan_heading_from_motion_held_through_stop(tiny):
 def test_walks_chained_drifting_across_the_join(tiny):
     loader = WifineLoader(tiny, 4, [1, 2], drift=DriftModel(heading_drift_deg_per_s=2.0))
     assert loader.name == "wifine_F4_1-2"
-    _, odo, gt, fps = _events(loader)
+    _, odo, gt, fps = split_events(loader)
     assert len(fps) == 18
     gaps = np.diff(gt[:, 0])
     join = int(np.argmax(gaps))
@@ -160,7 +145,7 @@ def test_bad_rows_counted(tiny):
     assert sk["row_on_other_floor"] == 1
     assert sk["non_increasing_timestamp"] == 1
     assert sk["scan_without_access_points"] == 1
-    _, _, _, fps = _events(loader)
+    _, _, _, fps = split_events(loader)
     assert [len(f.readings) for f in fps] == [1, 1, 2]
 
 
@@ -253,5 +238,5 @@ def test_real_floor_4():
     assert "malformed_row" not in s["skipped"]
     assert 300 <= s["scans"] <= 450 and 30 <= s["mean_access_points_per_scan"] <= 80
     assert 400 <= s["path_length_m"] <= 700  # two ~265 m walks
-    _, _, gt, fps = _events(loader)
+    _, _, gt, fps = split_events(loader)
     assert len(fps) == s["scans"]
