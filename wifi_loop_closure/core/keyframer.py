@@ -16,6 +16,7 @@ machine delays keyframes but does not lose them.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right, insort
 from collections.abc import Iterable
 
 from .fingerprint import Fingerprint, FingerprintFilter
@@ -82,11 +83,13 @@ class Keyframer:
             return []
         latest = self.odometry.latest_stamp
         assert latest is not None  # add() has just stored a sample
-        ready = [f for f, _ in self._waiting if f.stamp <= latest]
-        if not ready:
+        # _waiting is sorted by stamp, so the covered ones are a prefix: a busy node can hold
+        # hundreds waiting, and this runs for every odometry sample
+        n = bisect_right(self._waiting, latest, key=lambda w: w[0].stamp)
+        if not n:
             return []
-        self._waiting = self._waiting[len(ready) :]
-        return [kf for f in ready if (kf := self._make(f)) is not None]
+        ready, self._waiting = self._waiting[:n], self._waiting[n:]
+        return [kf for f, _ in ready if (kf := self._make(f)) is not None]
 
     def add_scan(
         self,
@@ -118,8 +121,7 @@ class Keyframer:
         if len(self._waiting) >= self.max_waiting:
             self._waiting.pop(0)
             self._count("skip_wait_queue_full")
-        self._waiting.append((fp, now))
-        self._waiting.sort(key=lambda w: w[0].stamp)
+        insort(self._waiting, (fp, now), key=lambda w: w[0].stamp)  # after equal stamps
         return []
 
     def expire(self, now: float) -> int:
