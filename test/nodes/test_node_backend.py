@@ -3,6 +3,7 @@ and closures are counted and skipped."""
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -131,8 +132,6 @@ class RecordingBroadcaster:
         self.sent = []
 
     def sendTransform(self, t):  # tf2_ros's name
-        import time
-
         self.sent.append((time.monotonic(), t))
         self.system_time = time.time()  # the node clock without use_sim_time
 
@@ -221,3 +220,64 @@ def test_map_to_odom_at_a_fixed_rate_and_markers_of_the_optimised_graph():
     c = be.backend.latest_correction()
     assert (last.translation.x, last.translation.y) == pytest.approx((c.x, c.y))
     assert math.hypot(c.x + 0.8, c.y + 0.6) < 0.35
+
+
+@pytest.mark.timing
+def test_path_is_republished_at_most_every_period_and_ends_complete():
+    """A burst of keyframes gives a path per ros.path_period_s, not one per keyframe (each
+    holds every keyframe: O(N^2) over a session); the latest change still goes out within a
+    period, and a closure's correction with it."""
+    period, n = 0.5, 60
+    with ros_context(domain_id(72)) as ctx:
+        be = BackendNode(
+            context=ctx,
+            parameter_overrides=[*SQUARE_DRIFT, Parameter("ros.path_period_s", value=period)],
+        )
+        t = rclpy.create_node("backend_path_tester", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(be)
+        ex.add_node(t)
+        kf_pub = t.create_publisher(KeyframeMsg, topics.KEYFRAMES, qos.history_qos())
+        lc_pub = t.create_publisher(LoopClosureMsg, topics.LOOP_CLOSURES, qos.history_qos())
+        paths = []
+        t.create_subscription(
+            Path, topics.PATH, lambda m: paths.append((time.monotonic(), m)), qos.latched_qos()
+        )
+        try:
+            assert spin_until(
+                ex,
+                lambda: kf_pub.get_subscription_count() > 0 and lc_pub.get_subscription_count() > 0,
+                10,
+            )
+            # an out-and-back line: keyframe n-1 is odometry's (0.5, 0.5) off keyframe 0
+            for i in range(n):
+                x = i if i < n // 2 else n - 1 - i
+                kf_pub.publish(_kf(i, x + 0.5 * i / n, 0.5 * i / n, travelled=float(i)))
+            start = time.monotonic()
+            assert spin_until(ex, lambda: paths and len(paths[-1][1].poses) == n, 20)
+            lc_pub.publish(
+                conv.ROS.loop_closure(
+                    LoopClosure(
+                        0, n - 1, 10.0, 9.0 + n, 0.0, 0.0, 0.0, np.diag([0.01, 0.01, 0.001])
+                    ),
+                    "odom",
+                    9.0 + n,
+                )
+            )
+
+            def corrected():
+                last = paths[-1][1].poses[-1].pose.position
+                return math.hypot(last.x, last.y) < 0.3
+
+            assert spin_until(ex, corrected, 10), paths[-1][1].poses[-1].pose.position
+            elapsed = time.monotonic() - start
+            spin_for(ex, 2 * period)  # nothing more changes: nothing more goes out
+        finally:
+            ex.shutdown()
+            t.destroy_node()
+            be.destroy_node()
+    # one path per period at most (plus the first one), however fast keyframes come
+    assert 2 <= len(paths) <= 2 + elapsed / period, (len(paths), elapsed)
+    gaps = np.diff([w for w, _ in paths])
+    assert gaps.min() > 0.5 * period, gaps  # DDS may bunch deliveries a little
+    assert be._failsafe.counts["paths_published"] == len(paths)

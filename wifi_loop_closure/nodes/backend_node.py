@@ -1,11 +1,13 @@
 """backend node: keyframes + loop closures -> iSAM2 pose graph -> corrected path and pose.
 
-Publishes the optimised keyframe path (wifi_loop_closure/path, map frame) after every change,
-the optimised keyframes and closure edges as RViz markers (wifi_loop_closure/optimized_markers,
-map frame, at most 1 Hz), the corrected latest pose (wifi_loop_closure/corrected_odom: each
-odometry message mapped through map->odom), and map->odom on /tf at a fixed rate
-(`ros.tf_rate_hz`, as slam_toolbox does: TF users see it even while the robot stands still)
-where tf2_ros imports (a real ROS install; PyPI has no tf2_ros).
+Publishes the optimised keyframe path (wifi_loop_closure/path, map frame) after changes, at
+most every `ros.path_period_s` and within that period of the latest change (a path holds
+every keyframe, so one per keyframe would cost O(N^2) over a session); the optimised keyframes
+and closure edges as RViz markers (wifi_loop_closure/optimized_markers, map frame, at most
+1 Hz); the corrected latest pose (wifi_loop_closure/corrected_odom: each odometry message
+mapped through map->odom); and map->odom on /tf at a fixed rate (`ros.tf_rate_hz`, as
+slam_toolbox does: TF users see it even while the robot stands still) where tf2_ros imports
+(a real ROS install; PyPI has no tf2_ros).
 """
 
 from __future__ import annotations
@@ -47,6 +49,10 @@ try:  # a real ROS install; absent from PyPI
 except ImportError:  # pragma: no cover - depends on the install
     TransformBroadcaster = None
 
+# A path is not rebuilt sooner than this many times its last build took: the path's share of
+# the node's time stays under ~1/10 however long the session grows.
+PATH_BUILD_SHARE_INV = 10.0
+
 THROUGHPUT = frozenset(
     {
         "keyframes_added",
@@ -82,6 +88,9 @@ class BackendNode(Node):
         self._failsafe = Guard(self.get_logger())  # the node's own counts, too
         self.backend = self._load_map(ros.map_path)
         self._markers_dirty = False
+        self._path_period = ros.path_period_s
+        self._path_dirty = False
+        self._path_due = 0.0  # time.monotonic() before which no path is published
         self.create_subscription(
             KeyframeMsg, topics.relative(topics.KEYFRAMES), self._on_keyframe, qos.history_qos()
         )
@@ -100,6 +109,8 @@ class BackendNode(Node):
         self._path_pub = self.create_publisher(
             Path, topics.relative(topics.PATH), qos.latched_qos()
         )
+        if self._path_period > 0:
+            self.create_timer(self._path_period, self._publish_path_if_due, clock=steady_clock())
         self._odom_pub = self.create_publisher(
             Odometry, topics.relative(topics.CORRECTED_ODOM), qos.default_qos()
         )
@@ -181,7 +192,7 @@ class BackendNode(Node):
             kf = keyframe_from_msg(msg)
             if self.backend.add_keyframe(kf):
                 self._stamps[kf.id] = kf.stamp
-                self.publish_path()
+                self._path_changed()
                 self._markers_dirty = True
 
         self._guarded(work)
@@ -200,7 +211,7 @@ class BackendNode(Node):
                     f"{math.degrees(r.correction.yaw):.1f} deg)"
                 )
             if status in ("added", "relocalised"):
-                self.publish_path()
+                self._path_changed()
                 self._markers_dirty = True
 
         self._guarded(work)
@@ -221,7 +232,19 @@ class BackendNode(Node):
         self._guarded(work)
 
     # --- output ---------------------------------------------------------------------------
+    def _path_changed(self) -> None:
+        self._path_dirty = True
+        self._publish_path_if_due()
+
+    def _publish_path_if_due(self) -> None:
+        """The path, if it changed and the last one is old enough (the timer catches the
+        latest change of a burst)."""
+        if self._path_dirty and time.monotonic() >= self._path_due:
+            self.publish_path()
+
     def publish_path(self) -> None:
+        start = time.monotonic()
+        self._path_dirty = False
         path = Path()
         path.header.frame_id = self._map_frame
         poses = self.backend.optimized_poses()
@@ -236,6 +259,9 @@ class BackendNode(Node):
             path.poses.append(ps)
         self._path_pub.publish(path)
         self._count("paths_published")
+        if self._path_period > 0:  # 0: after every change, however long the path takes
+            took = time.monotonic() - start
+            self._path_due = start + max(self._path_period, PATH_BUILD_SHARE_INV * took)
 
     def _corrected_odometry(self, msg, corrected: Pose2) -> Odometry:
         out = Odometry()
@@ -279,6 +305,8 @@ class BackendNode(Node):
         self._marker_pub.publish(self.markers())
 
     def finish(self) -> None:
+        if self._path_dirty:
+            self.publish_path()
         self._publish_markers_if_dirty()
         self.status.publish()
 

@@ -106,6 +106,16 @@ class RosParams(Section):
         1000.0,
         nodes=(BACKEND,),
     )
+    path_period_s: float = param(
+        1.0,
+        "The optimised path (wifi_loop_closure/path) is republished at most this often "
+        "after keyframes and closures change it, and then within this period of the latest "
+        "change, and no sooner than 10x the time the last one took to build (it holds every "
+        "keyframe). 0: after every change (s).",
+        0.0,
+        3600.0,
+        nodes=(BACKEND,),
+    )
     tf_future_dating_s: float = param(
         0.2,
         "map->odom is stamped this far after the node clock's now, so that lookups of the"
