@@ -54,6 +54,18 @@
       nms_radius_keyframes: 10
       nms_agreement_m: 1.5
       min_agreeing_closures: 4
+    relocalisation:
+      enabled: true
+      candidates_per_keyframe: 5
+      min_travel_m: 12.0
+      max_track_m: 80.0
+      inlier_m: 3.0
+      max_mean_residual_m: 2.0
+      min_inliers: 6
+      min_inlier_fraction: 0.6
+      min_ambiguity_ratio: 1.5
+      confirm_travel_m: 6.0
+      agreement_m: 2.0
     evaluation:
       max_position_error_m: 3.0
       max_yaw_error_deg: 10.0

@@ -38,6 +38,7 @@ from .candidates import CandidateIndex, dense_row
 from .fingerprint import Fingerprint
 from .map_store import WifiMap
 from .params import Config
+from .relocaliser import Placement, Relocaliser, nearest_map_keyframe, placement_closure
 from .similarity import SimilarityModel
 from .thresholds import ADAPTIVE, AdaptiveThresholds
 from .types import Keyframe, LoopClosure
@@ -193,6 +194,11 @@ class LoopClosureDetector:
         self._travel_offset = 0.0  # of the current session on the index's travel axis
         self._new_session = False
         self.map_keyframes = 0  # how many keyframes came from a loaded map
+        # With a loaded map, a session is placed in it by core/relocaliser.py; its verified
+        # inter-session closures wait here until then and go out only if they agree.
+        self.relocaliser: Relocaliser | None = None
+        self._map_poses = np.zeros((0, 3))
+        self._held: list[LoopClosure] = []
         self.thresholds = AdaptiveThresholds(cfg.section("detection"), cfg.section("verification"))
         self._xy = np.zeros((64, 2))  # odometry positions by id, grown by doubling
 
@@ -218,6 +224,12 @@ class LoopClosureDetector:
             self.best_similarity.append(0.0)
         self.map_keyframes = len(wmap.keyframes)
         self._new_session = True
+        reloc = self.cfg.section("relocalisation")
+        if reloc.enabled and len(wmap.keyframes):
+            self._map_poses = np.asarray(wmap.poses, dtype=float).reshape(-1, 3)
+            self.relocaliser = Relocaliser(
+                reloc, self._map_poses, self.index.min_similarity, self.verifier
+            )
         self._count("map_keyframes", len(wmap.keyframes))
 
     def _begin(self, kf: Keyframe) -> bool:
@@ -228,6 +240,11 @@ class LoopClosureDetector:
         if self.keyframes:
             self._travel_offset = self.index._travelled[-1] + SESSION_GAP_M
         self._session_starts.append(kf.id)
+        if self.relocaliser is not None:
+            self.relocaliser.start_session()
+            if self._held:
+                self._count("held_closures_dropped_unplaced", len(self._held))
+                self._held = []
         return True
 
     def session_span(self, kf_id: int) -> range:
@@ -239,6 +256,58 @@ class LoopClosureDetector:
             else len(self.keyframes)
         )
         return range(self._session_starts[s], stop)
+
+    def _placing(self, kf: Keyframe) -> bool:
+        """Whether the relocaliser is placing kf's session in the loaded map now."""
+        return (
+            self.relocaliser is not None
+            and kf.id >= self.map_keyframes
+            and kf.session not in self._located_sessions
+        )
+
+    def _relocalise(self, kf: Keyframe, ids: np.ndarray, sims: np.ndarray) -> list[LoopClosure]:
+        """Feed kf (and its similarities to the map's keyframes) to the relocaliser; the
+        relocalising closure and the held closures that agree with it once it places kf's
+        session."""
+        if not self._placing(kf):
+            return []
+        assert self.relocaliser is not None  # _placing says so
+        on_map = ids < self.map_keyframes
+        self.relocaliser.min_similarity = self.index.min_similarity
+        placement = self.relocaliser.add(kf, ids[on_map], sims[on_map])
+        if placement is None:
+            return []
+        at = placement.apply(kf.pose)
+        anchor = nearest_map_keyframe(self._map_poses[:, :2], (at.x, at.y))
+        closure = placement_closure(
+            placement, kf, self.keyframes[anchor], self._map_poses[anchor], self.verifier
+        )
+        closure.detected_stamp = kf.stamp
+        self._located_sessions.add(kf.session)
+        self._count("relocalised_by_track")
+        self._count("inter_session_closures")
+        self._count("published")
+        out = [closure]
+        for c in self._held:
+            if self._agrees(c, placement):
+                out.append(c)
+                self._count("held_closures_published")
+                self._count("inter_session_closures")
+                self._count("published")
+            else:
+                self._count("held_closures_dropped_disagreeing")
+        self._held = []
+        return out
+
+    def _agrees(self, c: LoopClosure, placement: Placement) -> bool:
+        """A held closure from a map keyframe agrees with the placement when it puts its `to`
+        keyframe within inlier_m of where the placement does."""
+        if c.from_id >= self.map_keyframes:
+            return False
+        assert self.relocaliser is not None  # closures are held only while placing
+        via = compose(self._map_poses[c.from_id], np.array([c.dx, c.dy, c.dyaw]))
+        at = placement.apply(self.keyframes[c.to_id].pose)
+        return math.hypot(via[0] - at.x, via[1] - at.y) <= self.relocaliser.p.inlier_m
 
     def _relocalising(self, c: LoopClosure) -> bool:
         s = self.keyframes[c.to_id].session
@@ -254,6 +323,8 @@ class LoopClosureDetector:
         out["unsupported"] = self._nms.unsupported
         if self._nms.eager_published:
             out["published_early_relocalising"] = self._nms.eager_published
+        if self.relocaliser is not None:
+            out.update(self.relocaliser.counters)
         out["keyframes"] = len(self.keyframes)
         return out
 
@@ -288,6 +359,7 @@ class LoopClosureDetector:
         self.index.add(kf.id, travelled, kf.fingerprint)
         self.keyframes.append(kf)
         self._last_stamp = kf.stamp
+        out += self._relocalise(kf, ids, sims)
         if len(cand):
             self._count("keyframes_with_candidates")
             self._count("candidates", len(cand))
@@ -358,12 +430,17 @@ class LoopClosureDetector:
                 else:
                     self._count(v.reason)
         self._drop_rows()
-        out = self._nms.decide(frontier)
-        for c in out:
+        out = []
+        for c in self._nms.decide(frontier):
             c.detected_stamp = self._last_stamp
             if self.is_inter_session(c):
+                if self._placing(self.keyframes[c.to_id]):
+                    self._held.append(c)
+                    self._count("held_until_placed")
+                    continue
                 self._count("inter_session_closures")
                 self._located_sessions.add(self.keyframes[c.to_id].session)
+            out.append(c)
         self._count("published", len(out))
         return out
 

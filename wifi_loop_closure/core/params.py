@@ -548,6 +548,93 @@ class VerificationParams(Section):
     )
 
 
+# --- relocalisation: a new session placed in a loaded map (core/relocaliser.py) ---
+@dataclass(frozen=True)
+class RelocalisationParams(Section):
+    NAME: ClassVar[str] = "relocalisation"
+
+    enabled: bool = param(
+        True,
+        "A session run against a loaded map is placed in it by fitting its whole track so "
+        "far (not a w-keyframe window) onto the map's optimised keyframe positions of the "
+        "fingerprints it matches; the verified inter-session closures of a session not yet "
+        "placed wait for that fit and are published only if they agree with it. false: "
+        "the first verified inter-session closure relocalises, as between live sessions.",
+    )
+    candidates_per_keyframe: int = param(
+        5,
+        "Map keyframes (most similar first, at least detection.min_similarity) that each "
+        "keyframe of the session may correspond to.",
+        1,
+        100,
+    )
+    min_travel_m: float = param(
+        12.0,
+        "The matched keyframes of the session's track must stand for this much odometry "
+        "path (m; each for half the way to its neighbours, at most inlier_m per side) "
+        "before they can place the session.",
+        0.0,
+        10000.0,
+    )
+    max_track_m: float = param(
+        80.0,
+        "Only the latest this-many metres of the session's path are fitted, so that its "
+        "odometry drift stays small against the fit's residual (m).",
+        1.0,
+        100000.0,
+    )
+    inlier_m: float = param(
+        3.0,
+        "A keyframe matches the fit when one of its map keyframes lies within this of where"
+        " the fit puts it (m).",
+        0.1,
+        100.0,
+    )
+    max_mean_residual_m: float = param(
+        2.0,
+        "The refitted matches must have a mean residual below this (m).",
+        0.0,
+        100.0,
+    )
+    min_inliers: int = param(
+        6,
+        "At least this many keyframes of the session must match the fit.",
+        2,
+        10000,
+    )
+    min_inlier_fraction: float = param(
+        0.6,
+        "At least this fraction of the fitted keyframes that have map candidates must match"
+        " the fit.",
+        0.0,
+        1.0,
+    )
+    min_ambiguity_ratio: float = param(
+        1.5,
+        "The fit's support (summed similarity of its matches) must exceed that of any fit "
+        "placing the session's latest keyframe elsewhere (beyond 2 x inlier_m, or turned "
+        "by more than 45 deg) by this factor: a building's look-alike corridors give "
+        "several placements.",
+        1.0,
+        100.0,
+    )
+    confirm_travel_m: float = param(
+        6.0,
+        "Placements must pass and agree at every keyframe over this much travel (m) before "
+        "the session is placed (each moves the latest keyframe to within agreement_m of "
+        "where the one before does): a placement that holds while the robot moves is "
+        "confirmed by new fingerprints, one made while it stands still is not.",
+        0.0,
+        1000.0,
+    )
+    agreement_m: float = param(
+        2.0,
+        "Successive placements agree when they put the latest keyframe this close (m).",
+        0.0,
+        100.0,
+    )
+
+
 # --- backend (PoseGraphBackend) ---
 @dataclass(frozen=True)
 class BackendParams(Section):
@@ -665,6 +752,7 @@ CORE_SECTIONS: tuple[type[Section], ...] = (
     KeyframeParams,
     DetectionParams,
     VerificationParams,
+    RelocalisationParams,
     BackendParams,
 )
 
@@ -735,6 +823,8 @@ class Config(Mapping[str, Any]):
     def section(self, section: Literal["detection"]) -> DetectionParams: ...
     @overload
     def section(self, section: Literal["verification"]) -> VerificationParams: ...
+    @overload
+    def section(self, section: Literal["relocalisation"]) -> RelocalisationParams: ...
     @overload
     def section(self, section: Literal["backend"]) -> BackendParams: ...
     @overload

@@ -29,6 +29,7 @@ DECLARED_BY: dict[str, tuple[str, ...]] = {
     "keyframes": (LOOP,),
     "detection": (LOOP,),
     "verification": (LOOP,),
+    "relocalisation": (LOOP,),
     "evaluation": (),
     "backend": (BACKEND,),
     "scanner": (SCANNER,),

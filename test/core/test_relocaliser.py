@@ -1,0 +1,108 @@
+"""Placing a session in a map from its whole track (core/relocaliser.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wifi_loop_closure.core.params import Config
+from wifi_loop_closure.core.planar import compose, inverse
+from wifi_loop_closure.core.relocaliser import Relocaliser
+from wifi_loop_closure.core.types import Keyframe, Pose2
+from wifi_loop_closure.core.verification import SequenceVerifier
+
+# where the session's odometry frame lies in the map frame (only WiFi can tell)
+OFFSET = Pose2(40.0, -25.0, 2.2)
+
+
+def l_route(step: float = 1.0) -> np.ndarray:
+    """x, y, yaw of a walk 30 m east then 30 m north."""
+    east = [(x, 0.0, 0.0) for x in np.arange(0.0, 30.0, step)]
+    north = [(30.0, y, math.pi / 2) for y in np.arange(0.0, 30.0, step)]
+    return np.array(east + north)
+
+
+def similarities(map_xy: np.ndarray, at: np.ndarray, scale_m: float = 2.0):
+    """A fingerprint's similarity to each map keyframe: high where the map keyframe is near."""
+    d = np.hypot(*(map_xy - at[:2]).T)
+    sims = 0.9 * np.exp(-0.5 * (d / scale_m) ** 2)
+    ids = np.flatnonzero(sims > 0.05)
+    return ids, sims[ids]
+
+
+def run_session(reloc: Relocaliser, map_xy: np.ndarray, truth: np.ndarray):
+    """Feed the session walking `truth` (map frame); (keyframe index, placement) or None."""
+    to_odom = inverse(OFFSET)
+    travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(truth[:, :2], axis=0).T))])
+    for m, t in enumerate(truth):
+        odom = compose(to_odom, Pose2(*t))
+        kf = Keyframe(1000 + m, float(m), odom, float(travel[m]), None, session=1)
+        ids, sims = similarities(map_xy, t)
+        placement = reloc.add(kf, ids, sims)
+        if placement is not None:
+            return m, placement, kf
+    return None
+
+
+def make(map_poses: np.ndarray, **overrides) -> Relocaliser:
+    cfg = Config({f"relocalisation.{k}": v for k, v in overrides.items()})
+    return Relocaliser(
+        cfg.section("relocalisation"),
+        map_poses,
+        cfg["detection.min_similarity"],
+        SequenceVerifier(cfg.section("verification")),
+    )
+
+
+def test_a_session_is_placed_once_its_track_has_matched_enough_path():
+    route = l_route()
+    reloc = make(route)
+    got = run_session(reloc, route[:, :2], route)
+    assert got is not None, reloc.counters
+    m, placement, kf = got
+    p = Config().section("relocalisation")
+    # not before the matched path and the confirming travel, and well within 30 m
+    assert p.min_travel_m <= m <= 30
+    placed = placement.apply(kf.pose)
+    assert math.hypot(placed.x - route[m, 0], placed.y - route[m, 1]) < 0.5
+    assert abs(math.remainder(placed.yaw - route[m, 2], math.tau)) < 0.05
+
+
+def test_two_look_alike_places_give_no_placement():
+    """The map holds the route twice, 60 m apart, with the same fingerprints: the session
+    matches both equally, so it must not be placed in either."""
+    route = l_route()
+    twin = route + np.array([60.0, 0.0, 0.0])
+    map_poses = np.vstack([route, twin])
+    reloc = make(map_poses)
+    to_odom = inverse(OFFSET)
+    placed = []
+    for m, t in enumerate(route):
+        kf = Keyframe(1000 + m, float(m), compose(to_odom, Pose2(*t)), float(m), None, session=1)
+        ids, sims = similarities(route[:, :2], t)
+        ids = np.concatenate([ids, ids + len(route)])
+        sims = np.concatenate([sims, sims])
+        if reloc.add(kf, ids, sims) is not None:
+            placed.append(m)
+    assert not placed
+    assert reloc.counters.get("relocalisation_ambiguous", 0) > 0
+
+
+def test_standing_still_does_not_confirm_a_placement():
+    """Keyframes at one spot add no path: a session that stops before the matched path
+    reaches min_travel_m is not placed however long it stands."""
+    route = l_route()
+    reloc = make(route)
+    p = Config().section("relocalisation")
+    stop = int(p.min_travel_m / 2)  # half the path needed, then standing
+    truth = np.vstack([route[:stop], np.repeat(route[stop : stop + 1], 60, axis=0)])
+    assert run_session(reloc, route[:, :2], truth) is None
+
+
+def test_new_session_forgets_the_track():
+    route = l_route()
+    reloc = make(route)
+    assert run_session(reloc, route[:, :2], route[:20]) is not None
+    reloc.start_session()
+    assert run_session(reloc, route[:, :2], route[:5]) is None

@@ -1,0 +1,391 @@
+"""Placing a new session in a loaded map from its whole track so far (issue 11 §4).
+
+Loop-closure verification fits a window of w keyframes of one pass onto a window of another
+pass, both in odometry, so a session needs w keyframes (20-50 m of walking) and the agreement
+of several such closures before it knows where it is. Against a saved map the second side is
+better than a window: the map's keyframes have optimised poses in one frame, so every
+fingerprint of the session can be matched to map keyframes anywhere in the map, and the
+session's track so far (from its first keyframe, the latest `max_track_m` of it) can be
+fitted rigidly onto the positions of its matches.
+
+The fit is a hypothesise-and-verify search, since a fingerprint's best map matches may lie
+in several look-alike places:
+- each keyframe of the track has up to `candidates_per_keyframe` map keyframes (the most
+  similar, at least `detection.min_similarity`);
+- a hypothesis is the rigid transform from two correspondences: one of the latest keyframes
+  and one candidate, another keyframe of the track at least `inlier_m` away and one of its
+  candidates, whose distances agree;
+- its support is the summed similarity of the track's keyframes that have a candidate
+  within `inlier_m` of where it puts them; the best is refitted (weighted least squares on
+  the nearest candidates) and accepted when
+  - at least `min_inliers` keyframes and `min_inlier_fraction` of those with candidates match,
+  - the matched keyframes stand for `min_travel_m` of odometry path (each for half the way
+    to its neighbours, at most `inlier_m` per side) and have some spread,
+  - the latest keyframe is one of them, and their mean similarity reaches
+    `verification.min_mean_match_similarity`,
+  - the mean residual is below `max_mean_residual_m`,
+  - no hypothesis that places the latest keyframe elsewhere has more than
+    1 / `min_ambiguity_ratio` of its support,
+  - and the accepted fits of every keyframe over the last `confirm_travel_m` of travel agree.
+The best fits of the keyframe before join the hypotheses, so a placement does not depend
+on the candidates of the latest keyframes alone.
+The result is a `LoopClosure` from the map keyframe nearest to where the latest keyframe is
+placed to that keyframe, so the backend relocalises on it like on any inter-session closure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .alignment import RigidFit, fit_rigid_2d_unchecked
+from .params import RelocalisationParams
+from .types import Keyframe, LoopClosure, Pose2
+from .verification import SequenceVerifier, _spacing
+
+# the latest keyframes (with candidates) that hypotheses are anchored on
+_ANCHORS = 3
+# best hypotheses carried to the next keyframe
+_KEPT = 8
+# rival hypotheses refitted before the ambiguity test
+_RIVALS_REFITTED = 3
+# a rival placement turns the track by more than this (rad)
+_RIVAL_YAW = math.radians(45.0)
+# refits of the best hypothesis (associate nearest candidates, fit again)
+_REFITS = 3
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A fit of the session's track onto the map: map <- session odometry."""
+
+    fit: RigidFit
+    track: np.ndarray  # session keyframe ids used (inliers), ascending
+    src: np.ndarray  # (m, 2) their odometry positions
+    dst: np.ndarray  # (m, 2) the map positions they were matched to
+    weights: np.ndarray  # (m,) similarities of those matches
+    support: float
+    rival_support: float
+    candidates: int  # track keyframes with any candidate
+
+    def apply(self, pose: Pose2) -> Pose2:
+        x, y = self.fit.apply(np.array([[pose.x, pose.y]]))[0]
+        return Pose2(float(x), float(y), math.remainder(pose.yaw + self.fit.angle, math.tau))
+
+
+class Relocaliser:
+    """Fits one session's track onto a map's keyframe positions (see the module docstring)."""
+
+    def __init__(
+        self,
+        params: RelocalisationParams,
+        map_poses: np.ndarray,
+        min_similarity: float,
+        verifier: SequenceVerifier,
+    ):
+        self.p = params
+        self.map_xy = np.asarray(map_poses, dtype=float).reshape(-1, 3)[:, :2]
+        self.map_poses = np.asarray(map_poses, dtype=float).reshape(-1, 3)
+        self.min_similarity = min_similarity
+        self.verifier = verifier
+        self.counters: dict[str, int] = {}
+        self.start_session()
+
+    def start_session(self) -> None:
+        """Forget the track: the next keyframe starts another session."""
+        self._ids: list[int] = []
+        self._xy: list[tuple[float, float]] = []
+        self._travel: list[float] = []
+        self._cand_ids: list[np.ndarray] = []
+        self._cand_sims: list[np.ndarray] = []
+        self._agreeing: list[Placement] = []  # accepted placements of the latest keyframes
+        self._chain_start = 0.0  # travel where the agreeing placements began
+        self._kept = (np.zeros(0), np.zeros((0, 2)))  # best hypotheses of the last keyframe
+
+    def _count(self, reason: str) -> None:
+        self.counters[reason] = self.counters.get(reason, 0) + 1
+
+    def add(self, kf: Keyframe, map_ids: np.ndarray, map_sims: np.ndarray) -> Placement | None:
+        """Add the session's next keyframe with its similarities to map keyframes `map_ids`;
+        the placement when the track now places the session (see the module docstring)."""
+        keep = map_sims >= self.min_similarity
+        ids, sims = map_ids[keep], map_sims[keep]
+        if len(ids) > self.p.candidates_per_keyframe:
+            top = np.argsort(-sims, kind="stable")[: self.p.candidates_per_keyframe]
+            ids, sims = ids[top], sims[top]
+        self._ids.append(kf.id)
+        self._xy.append((kf.pose.x, kf.pose.y))
+        self._travel.append(kf.travelled_distance_m)
+        self._cand_ids.append(np.asarray(ids, dtype=np.int64))
+        self._cand_sims.append(np.asarray(sims, dtype=float))
+        if not len(ids):
+            return None  # nothing new to place the session with: the evidence is unchanged
+        placement = self._place()
+        if placement is None:
+            self._agreeing = []
+            return None
+        latest = np.array([self._xy[-1]])
+        if self._agreeing:
+            prev = self._agreeing[-1].fit.apply(latest)[0]
+            now = placement.fit.apply(latest)[0]
+            if math.hypot(*(prev - now)) > self.p.agreement_m:
+                self._count("relocalisation_disagreed")
+                self._agreeing = []
+        if not self._agreeing:
+            self._chain_start = kf.travelled_distance_m
+        self._agreeing.append(placement)
+        if kf.travelled_distance_m - self._chain_start < self.p.confirm_travel_m:
+            return None
+        return placement
+
+    def _track(self) -> range:
+        """Positions in the session lists of the latest max_track_m of path."""
+        last = self._travel[-1]
+        start = int(np.searchsorted(np.asarray(self._travel), last - self.p.max_track_m))
+        return range(start, len(self._ids))
+
+    def _place(self) -> Placement | None:
+        p = self.p
+        track = self._track()
+        with_cand = [n for n in track if len(self._cand_ids[n])]
+        if len(with_cand) < p.min_inliers:
+            return None
+        travel = np.asarray(self._travel)
+        if travel[with_cand[-1]] - travel[with_cand[0]] < p.min_travel_m:
+            return None
+        xy = np.asarray([self._xy[n] for n in with_cand])
+        m = p.candidates_per_keyframe
+        cand = np.full((len(with_cand), m, 2), np.nan)
+        csim = np.zeros((len(with_cand), m))
+        for r, n in enumerate(with_cand):
+            k = len(self._cand_ids[n])
+            cand[r, :k] = self.map_xy[self._cand_ids[n]]
+            csim[r, :k] = self._cand_sims[n]
+        hyp = self._hypotheses(xy, cand)
+        if hyp is not None:
+            angles = np.concatenate([hyp[0], self._kept[0]])
+            trans = np.concatenate([hyp[1], self._kept[1]])
+        else:
+            angles, trans = self._kept
+        if not len(angles):
+            return None
+        # a keyframe supports a placement with the path it stands for (half the way to each
+        # neighbour, at most inlier_m): keyframes of a robot standing still would otherwise
+        # back any placement turned about where it stands, and one after a gap in the
+        # scans would outweigh all others
+        idx = np.asarray(with_cand)
+        lo, hi = np.maximum(idx - 1, track.start), np.minimum(idx + 1, track.stop - 1)
+        cap = p.inlier_m
+        path = 0.5 * (
+            np.minimum(travel[idx] - travel[lo], cap) + np.minimum(travel[hi] - travel[idx], cap)
+        )
+        weight = csim * path[:, None]
+        support, _ = self._support(angles, trans, xy, cand, weight)
+        order = np.argsort(-support, kind="stable")
+        self._kept = (angles[order[:_KEPT]], trans[order[:_KEPT]])
+        best = int(order[0])
+        fit, inl, dst, w = self._refit(float(angles[best]), trans[best], xy, cand, csim)
+        if fit is None:
+            self._count("relocalisation_too_few_inliers")
+            return None
+        self._kept = (
+            np.append(self._kept[0], fit.angle),
+            np.vstack([self._kept[1], fit.translation]),
+        )
+        best_support = float(
+            self._support(np.array([fit.angle]), fit.translation[None], xy, cand, weight)[0][0]
+        )
+        rival_support = self._rival_support(fit, angles, trans, support, xy, cand, csim, weight)
+        used = np.flatnonzero(inl)
+        if len(used) < p.min_inliers or len(used) < p.min_inlier_fraction * len(with_cand):
+            self._count("relocalisation_too_few_inliers")
+            return None
+        ids = np.asarray(with_cand)[used]
+        if not inl[-1]:
+            # the newest fingerprint must confirm the placement, not merely not contradict it
+            self._count("relocalisation_latest_unmatched")
+            return None
+        if float(path[used].sum()) < p.min_travel_m:
+            self._count("relocalisation_too_short")
+            return None
+        if float(w.mean()) < self.verifier.min_mean_match_sim:
+            # as in verification: a real revisit matches well, a look-alike only just
+            self._count("relocalisation_weak_matches")
+            return None
+        src = xy[used]
+        wn = w / w.sum()
+        spread = math.sqrt(float(wn @ ((src - wn @ src) ** 2).sum(axis=1)))
+        if spread < self.verifier.min_spread:
+            self._count("relocalisation_degenerate")
+            return None
+        if not float(fit.residuals.mean()) < p.max_mean_residual_m:
+            self._count("relocalisation_residual")
+            return None
+        if rival_support * p.min_ambiguity_ratio > best_support:
+            self._count("relocalisation_ambiguous")
+            return None
+        session_ids = np.asarray([self._ids[n] for n in ids])
+        return Placement(fit, session_ids, src, dst, w, best_support, rival_support, len(with_cand))
+
+    def _rival_support(
+        self,
+        fit: RigidFit,
+        angles: np.ndarray,
+        trans: np.ndarray,
+        support: np.ndarray,
+        xy: np.ndarray,
+        cand: np.ndarray,
+        csim: np.ndarray,
+        weight: np.ndarray,
+    ) -> float:
+        """The best support of a placement that puts the latest keyframe more than
+        2 x inlier_m away from `fit`, or turns the track by more than _RIVAL_YAW: the best
+        few such hypotheses are refitted first (one that converges onto `fit` is no rival)."""
+        best_at = fit.apply(xy[-1:])[0]
+
+        def rival(angle: np.ndarray, at: np.ndarray) -> np.ndarray:
+            far = np.hypot(at[:, 0] - best_at[0], at[:, 1] - best_at[1]) > 2 * self.p.inlier_m
+            turn = np.abs(np.remainder(angle - fit.angle + math.pi, math.tau) - math.pi)
+            out: np.ndarray = far | (turn > _RIVAL_YAW)
+            return out
+
+        c, s = np.cos(angles), np.sin(angles)
+        at = np.column_stack([c * xy[-1, 0] - s * xy[-1, 1], s * xy[-1, 0] + c * xy[-1, 1]]) + trans
+        candidates = np.flatnonzero(rival(angles, at))
+        out = 0.0
+        for h in candidates[np.argsort(-support[candidates], kind="stable")][:_RIVALS_REFITTED]:
+            rf = self._refit(float(angles[h]), trans[h], xy, cand, csim)[0]
+            if rf is None:
+                continue
+            if not rival(np.array([rf.angle]), rf.apply(xy[-1:]))[0]:
+                continue
+            a, t = np.array([rf.angle]), rf.translation[None]
+            out = max(out, float(self._support(a, t, xy, cand, weight)[0][0]))
+        return out
+
+    def _hypotheses(self, xy: np.ndarray, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(angles, translations) of every two-correspondence transform: one of the latest
+        keyframes with one candidate, another keyframe >= inlier_m away with one of its,
+        the two distances agreeing within inlier_m."""
+        tol = self.p.inlier_m
+        angles, trans = [], []
+        for a in range(len(xy) - 1, max(len(xy) - 1 - _ANCHORS, -1), -1):
+            d_odom = xy - xy[a]
+            far = np.hypot(*d_odom.T) >= tol
+            if not far.any():
+                continue
+            ca = cand[a][np.isfinite(cand[a, :, 0])]  # (ka, 2)
+            cb = cand[far]  # (nb, m, 2)
+            pb = d_odom[far]  # (nb, 2)
+            d_map = cb[None, :, :, :] - ca[:, None, None, :]  # (ka, nb, m, 2)
+            len_map = np.hypot(d_map[..., 0], d_map[..., 1])
+            len_odom = np.hypot(*pb.T)[None, :, None]
+            ok = np.isfinite(len_map) & (np.abs(len_map - len_odom) <= tol)
+            if not ok.any():
+                continue
+            ang = (
+                np.arctan2(d_map[..., 1], d_map[..., 0])
+                - np.arctan2(pb[:, 1], pb[:, 0])[None, :, None]
+            )
+            ang = ang[ok]
+            ka_idx = np.nonzero(ok)[0]
+            c, s = np.cos(ang), np.sin(ang)
+            pa = xy[a]
+            t = ca[ka_idx] - np.column_stack([c * pa[0] - s * pa[1], s * pa[0] + c * pa[1]])
+            angles.append(ang)
+            trans.append(t)
+        if not angles:
+            return None
+        return np.concatenate(angles), np.concatenate(trans)
+
+    def _support(
+        self,
+        angles: np.ndarray,
+        trans: np.ndarray,
+        xy: np.ndarray,
+        cand: np.ndarray,
+        csim: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per hypothesis, the summed similarity of the keyframes it matches, and per
+        hypothesis and keyframe the candidate nearest to where it puts the keyframe."""
+        c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+        px = c * xy[:, 0] - s * xy[:, 1] + trans[:, :1]  # (H, n)
+        py = s * xy[:, 0] + c * xy[:, 1] + trans[:, 1:]
+        dx = px[:, :, None] - cand[None, :, :, 0]
+        dy = py[:, :, None] - cand[None, :, :, 1]
+        d = np.hypot(dx, dy)  # (H, n, m), NaN for missing candidates
+        d = np.where(np.isfinite(d), d, np.inf)
+        near = np.argmin(d, axis=2)
+        dmin = np.take_along_axis(d, near[..., None], axis=2)[..., 0]
+        sim = csim[np.arange(len(xy))[None, :], near]
+        # a placement that puts keyframes right onto their matches scores more than one
+        # that only passes near them (a neighbouring placement along the same corridor)
+        sigma = 0.5 * self.p.inlier_m
+        soft = np.exp(-0.5 * (dmin / sigma) ** 2)
+        return np.where(dmin <= self.p.inlier_m, sim * soft, 0.0).sum(axis=1), near
+
+    def _refit(
+        self, angle: float, trans: np.ndarray, xy: np.ndarray, cand: np.ndarray, csim: np.ndarray
+    ) -> tuple[RigidFit | None, np.ndarray, np.ndarray, np.ndarray]:
+        """Least-squares refits of a hypothesis on its nearest candidates within inlier_m."""
+        a, t = np.array([angle]), trans[None, :]
+        fit = None
+        inl = np.zeros(len(xy), dtype=bool)
+        dst, w = np.zeros((0, 2)), np.zeros(0)
+        for _ in range(_REFITS):
+            _, near = self._support(a, t, xy, cand, csim)
+            idx = near[0]
+            c, s = math.cos(float(a[0])), math.sin(float(a[0]))
+            placed = xy @ np.array([[c, s], [-s, c]]) + t[0]
+            chosen = cand[np.arange(len(xy)), idx]
+            d = np.hypot(*(placed - chosen).T)
+            inl = np.isfinite(d) & (d <= self.p.inlier_m)
+            if inl.sum() < 2:
+                return None, inl, dst, w
+            # weight: the best similarity among the keyframe's candidates near the placement
+            near_all = np.hypot(*(placed[:, None, :] - cand).transpose(2, 0, 1)) <= self.p.inlier_m
+            best_sim = np.where(near_all, csim, 0.0).max(axis=1)
+            dst, w = chosen[inl], best_sim[inl]
+            fit = fit_rigid_2d_unchecked(xy[inl], dst, w)
+            a, t = np.array([fit.angle]), fit.translation[None, :]
+        return fit, inl, dst, w
+
+
+def placement_closure(
+    placement: Placement,
+    latest: Keyframe,
+    map_keyframe: Keyframe,
+    map_pose: np.ndarray,
+    verifier: SequenceVerifier,
+) -> LoopClosure:
+    """The closure from `map_keyframe` (optimised pose `map_pose` in the map frame) to the
+    session's `latest` keyframe that the placement implies, with the covariance of its fit
+    (the verifier's: residual spread, track geometry, keyframe spacing, floors)."""
+    anchor = Keyframe(
+        map_keyframe.id,
+        map_keyframe.stamp,
+        Pose2(float(map_pose[0]), float(map_pose[1]), float(map_pose[2])),
+        map_keyframe.travelled_distance_m,
+        map_keyframe.fingerprint,
+        session=map_keyframe.session,
+    )
+    w = placement.weights
+    return verifier._closure(
+        anchor,
+        latest,
+        placement.fit,
+        placement.src,
+        placement.dst,
+        w / w.sum(),
+        float(w.max()),
+        len(w),
+        float(placement.fit.residuals.mean()),
+        _spacing(placement.src),
+    )
+
+
+def nearest_map_keyframe(map_xy: np.ndarray, xy: Sequence[float]) -> int:
+    return int(np.argmin(np.hypot(map_xy[:, 0] - xy[0], map_xy[:, 1] - xy[1])))
