@@ -306,7 +306,13 @@ _f = wl.table_cell
 
 
 # The table shows these of a run's threshold report when it has them (the JSON keeps it all).
-THRESHOLD_KEYS = ("mode", "state", "min_similarity", "min_mean_match_similarity")
+THRESHOLD_KEYS = (
+    "mode",
+    "state",
+    "min_similarity",
+    "min_mean_match_similarity",
+    "odometry_noise_scale",
+)
 
 
 def thresholds_text(th: dict | None) -> str:

@@ -54,6 +54,7 @@
       nms_radius_keyframes: 10
       nms_agreement_m: 1.5
       min_agreeing_closures: 4
+      odometry_gate_probability: 0.99
     relocalisation:
       enabled: true
       candidates_per_keyframe: 5
@@ -84,6 +85,8 @@
       odom_sigma_yaw_per_rad: 0.02
       loop_sigma_xy_min_m: 0.5
       loop_sigma_yaw_min_rad: 1.0
+      odom_noise_scale: adaptive
+      odom_noise_scale_prior: 4.0
       robust_kernel: cauchy
       robust_kernel_scale: 3.0
       loop_extra_iterations: 1

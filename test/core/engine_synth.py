@@ -20,6 +20,12 @@ SPEED = 1.0  # m/s
 ODOM_DT = 0.1
 SCAN_DT = 2.0
 
+# The odometry's heading drifts at a constant 0.002 rad/m, a bias 5 sigma beyond the default
+# (white-noise) odometry model after one lap, and the one revisit gives one closure: the
+# odometry gate would hold that lone closure for a partner (test_closure_gate.py covers the
+# gate). Tests of detection and verification on this world turn the gate off.
+NO_GATE = {"verification.odometry_gate_probability": 1.0}
+
 
 def gt_at(d: float) -> tuple[float, float, float]:
     """Ground-truth pose after d metres along the (repeated) rectangle, counter-clockwise."""

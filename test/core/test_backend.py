@@ -78,17 +78,39 @@ def test_too_tight_kernel_loses_true_closures_a_wider_one_does_not():
     # 30 m of drift: true closures start ~60 sigma off. Cauchy k=1 all but ignores them; so
     # does the default k=3 with honest (tight) odometry (a known limit, see the parameter's
     # description: on the real data k=10 let false closures bend the map), k=10 takes them.
+    # The kernel alone: the odometry noise scale is held at 1.
     odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=0.01, scale=1.03)
     before = ate_rmse(TRUTH, odom)
     honest = {
         "backend.odom_sigma_yaw_per_m": 0.01,
         "backend.odom_sigma_xy_per_m": 0.03,
         "backend.loop_sigma_yaw_min_rad": 0.02,
+        "backend.odom_noise_scale": "fixed",
     }
     tight = ate(run(Config({**honest, "backend.robust_kernel_scale": 1.0}), odom, trav))
     wide = ate(run(Config({**honest, "backend.robust_kernel_scale": 10.0}), odom, trav))
     assert tight > 0.5 * before, (tight, before)
     assert wide * 5 < before, (wide, before)
+
+
+def test_adaptive_odometry_scale_takes_closures_a_tight_kernel_would_lose():
+    # The same 30 m of drift and k = 1: the closures' innovations show the odometry drifted
+    # far more than its model says, so lambda grows and the closures are no longer outliers.
+    odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=0.004, scale=1.03)
+    before = ate_rmse(TRUTH, odom)
+    model = {
+        "backend.odom_sigma_yaw_per_m": 0.0005,  # eight times too confident
+        "backend.odom_sigma_xy_per_m": 0.03,
+        "backend.loop_sigma_yaw_min_rad": 0.02,
+        "backend.robust_kernel_scale": 1.0,
+    }
+    fixed = run(Config({**model, "backend.odom_noise_scale": "fixed"}), odom, trav)
+    adaptive = run(Config(model), odom, trav)
+    assert fixed.odometry_noise_scale == 1.0
+    assert adaptive.odometry_noise_scale > 4.0, adaptive.odometry_noise_scale
+    assert ate(fixed) > 0.5 * before, (ate(fixed), before)
+    assert ate(adaptive) * 4 < before, (ate(adaptive), before)  # measured: 16.1 -> 3.3 m
+    assert ate(adaptive) * 3 < ate(fixed), (ate(adaptive), ate(fixed))
 
 
 def test_isam2_matches_batch_levenberg_marquardt(drift):
@@ -344,10 +366,12 @@ def test_default_yaw_floor_keeps_a_closure_heading_error_out_of_the_map():
         return ate(backend)
 
     before = ate_rmse(TRUTH, odom)
-    exact, off = run_with_yaw_error(Config(), 0.0), run_with_yaw_error(Config(), 15.0)
+    fixed = {"backend.odom_noise_scale": "fixed"}  # the floor alone, at the model's odometry
+    default = Config(fixed)
+    exact, off = run_with_yaw_error(default, 0.0), run_with_yaw_error(default, 15.0)
     assert exact < 0.9 * before, (exact, before)  # the closure does correct the drift
     assert off < 1.05 * exact, (off, exact)
-    tight = Config({"backend.loop_sigma_yaw_min_rad": 0.15})
+    tight = Config({**fixed, "backend.loop_sigma_yaw_min_rad": 0.15})
     assert run_with_yaw_error(tight, 15.0) > 1.1 * run_with_yaw_error(tight, 0.0)
 
 
@@ -377,8 +401,13 @@ def test_closures_added_together_equal_one_by_one(drift):
     seq = _closures_together(Config(HONEST), odom, trav, together=False)
     bat = _closures_together(Config(HONEST), odom, trav, together=True)
     assert bat.counters["loop_batches"] == 1 and bat.counters["loops_batched"] == 3
+
     # 3 closures' updates and extra iterations collapse into one of each
-    assert seq.counters["isam_updates"] - bat.counters["isam_updates"] == 4
+    # (not counting the updates that reweigh the loops when the odometry scale moves)
+    def updates(b: PoseGraphBackend) -> int:
+        return b.counters["isam_updates"] - b.counters["loops_reweighed"]
+
+    assert updates(seq) - updates(bat) == 4
     assert [(e.from_id, e.to_id) for e in bat.pose_graph().loops] == [
         (e.from_id, e.to_id) for e in seq.pose_graph().loops
     ]

@@ -29,14 +29,14 @@ def test_spacing_and_path_length():
 
 
 def test_wider_keyframe_spacing_gives_a_wider_closure_covariance():
-    from engine_synth import run
+    from engine_synth import NO_GATE, run
 
     from wifi_loop_closure.core.detector import LoopClosureDetector
     from wifi_loop_closure.core.keyframer import Keyframer
     from wifi_loop_closure.core.params import Config
 
     def closure_sigma(factor):
-        cfg = Config({"verification.cov_spacing_factor": factor})
+        cfg = Config({**NO_GATE, "verification.cov_spacing_factor": factor})
         events, _ = run(total_m=220.0)
         kfr, det = Keyframer.from_config(cfg), LoopClosureDetector(cfg)
         out = []

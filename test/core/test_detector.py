@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from engine_synth import run
+from engine_synth import NO_GATE, run
 
 from wifi_loop_closure.core.detector import (
     LoopClosureDetector,
@@ -16,7 +16,7 @@ from wifi_loop_closure.core.verification import compose, inverse
 
 
 def detect(events, cfg=None):
-    cfg = cfg or Config()
+    cfg = Config({**(dict(cfg) if cfg else {}), **NO_GATE})
     kfr, det = Keyframer.from_config(cfg), LoopClosureDetector(cfg)
     online = []
     for e in events:

@@ -18,9 +18,9 @@ HONEST = Config(
 )
 
 
-def graph_with(false: bool, yaw_bias_per_m: float = 0.004):
+def graph_with(false: bool, yaw_bias_per_m: float = 0.004, cfg: Config = HONEST):
     odom, trav = drifting_odometry(TRUTH, yaw_bias_per_m=yaw_bias_per_m, scale=1.03)
-    backend = PoseGraphBackend(HONEST.section("backend"))
+    backend = PoseGraphBackend(cfg.section("backend"))
     for kf in keyframes(odom, trav):
         backend.add_keyframe(kf)
     for i, j in ((0, 160), (50, 210), (100, 260), (160, 320)):
@@ -53,10 +53,20 @@ def test_gnc_weights_the_false_closure_out_when_drift_is_small():
 
 def test_gnc_from_odometry_drops_true_closures_far_off():
     # GNC starts from the odometry guess: with 16 m of drift every closure, true ones too,
-    # is far outside the TLS bound and weighted out. Why the online Cauchy backend stays.
-    graph, odom = graph_with(false=True)
+    # is far outside the TLS bound and weighted out, at the odometry model's own scale.
+    fixed = Config({**dict(HONEST), "backend.odom_noise_scale": "fixed"})
+    graph, odom = graph_with(false=True, cfg=fixed)
     _, w = rs.gnc_solve(graph)
     assert np.all(w < 0.5), w
+    # The drift is a bias, which the white-noise model under-states over long spans; with
+    # the scale the run estimates from its closures (the graph's odometry edges carry it)
+    # the true closures are within the bound and the false one is not.
+    graph, odom = graph_with(false=True)
+    assert (
+        graph.odometry[5].covariance[0, 0] > 4 * fixed.section("backend").odom_sigma_xy_per_m ** 2
+    )
+    _, w = rs.gnc_solve(graph)
+    assert np.all(w[:4] > 0.9) and w[4] < 0.1, w
 
 
 def test_greedy_max_clique():

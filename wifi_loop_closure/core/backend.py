@@ -34,6 +34,7 @@ import gtsam
 import numpy as np
 
 from .map_store import MapFactor, WifiMap
+from .odometry_consistency import OdometryConsistency, odometry_sigmas
 from .params import BackendParams
 from .planar import between, compose, inverse
 from .pose_graph import Edge, PoseGraph
@@ -167,6 +168,14 @@ class PoseGraphBackend:
         self._chain_fresh = False  # _chain_pose is still valid (no loop factor since)
         self._pairs: set[tuple[int, int]] = set()  # loop pairs added or pending, unordered
         self._pending: list[_Pending] = []
+        # The odometry noise scale lambda (backend.odom_noise_scale): estimated from the
+        # closures' innovations; applied by weighing every loop factor by 1/lambda (and its
+        # kernel scale by sqrt(lambda)), which gives the same optimum as scaling every
+        # odometry factor by lambda but touches only the few loop factors when it changes.
+        self._odo = OdometryConsistency(
+            params, params.odom_noise_scale_prior, params.odom_noise_scale == "adaptive"
+        )
+        self._lam = 1.0  # the lambda the loop factors in iSAM2 carry
         self._robust = self._make_kernel()
         self.counters: Counter[str] = Counter()
         self._est_id: int | None = None  # latest keyframe in iSAM2 (its estimate is cached)
@@ -302,6 +311,7 @@ class PoseGraphBackend:
         fl.poses[kf.id] = kf.pose
         fl.stamps[kf.id] = kf.stamp
         fl.travelled[kf.id] = travelled
+        self._odo.add_keyframe(kf.id, kf.session, kf.pose, travelled)
         self._last_id = kf.id
         self._session = kf.session
         self._session_of[kf.id] = kf.session
@@ -405,13 +415,7 @@ class PoseGraphBackend:
         wheel and LiDAR odometry alike, produce errors proportional to the path length; the
         yaw sigma also grows with the turn (gyro scale error).
         """
-        p = self._p
-        sxy = p.odom_sigma_xy_min_m + p.odom_sigma_xy_per_m * distance_m
-        syaw = (
-            p.odom_sigma_yaw_min_rad
-            + p.odom_sigma_yaw_per_m * distance_m
-            + p.odom_sigma_yaw_per_rad * abs(turn_rad)
-        )
+        sxy, syaw = odometry_sigmas(self._p, distance_m, turn_rad)
         return np.diag([sxy * sxy, sxy * sxy, syaw * syaw])
 
     def _new_node(
@@ -463,6 +467,7 @@ class PoseGraphBackend:
         self._last_id = kid
         self._est_id = kid
         session = 0 if self._session is None else self._session
+        self._odo.add_keyframe(kid, session, pose, travelled)
         self._session_of[kid] = session
         self._anchored.add(session)
         return graph, values
@@ -574,14 +579,62 @@ class PoseGraphBackend:
         self, graph: gtsam.NonlinearFactorGraph, lc: LoopClosure, cov: np.ndarray
     ) -> None:
         rel = lc.relative_pose
-        gauss = gtsam.noiseModel.Gaussian.Covariance(cov)
-        noise = (
-            gauss if self._robust is None else gtsam.noiseModel.Robust.Create(self._robust, gauss)
+        graph.add(
+            gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), self._loop_noise(cov))
         )
-        graph.add(gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), noise))
         self._chain_fresh = False  # the closure moves the chain: fetch the estimate next time
         self._graph.loops.append(Edge(lc.from_id, lc.to_id, rel, cov))
         self.closures_in_graph.append(lc)
+        self._observe_innovation(lc)
+
+    def _observe_innovation(self, lc: LoopClosure) -> None:
+        poses = self._graph.poses
+        if lc.from_id in poses and lc.to_id in poses:
+            inn = self._odo.innovation(lc, poses[lc.from_id], poses[lc.to_id])
+            if inn is not None:  # within one session
+                self._odo.accept(inn)
+
+    def _loop_noise(self, cov: np.ndarray) -> gtsam.noiseModel.Base:
+        lam = self._lam
+        gauss = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float) / lam)
+        kernel = self._make_kernel(math.sqrt(lam))
+        return gauss if kernel is None else gtsam.noiseModel.Robust.Create(kernel, gauss)
+
+    @property
+    def odometry_noise_scale(self) -> float:
+        """lambda: the factor on the odometry model's covariance the graph uses now."""
+        return self._lam
+
+    def _reweigh_loops(self) -> None:
+        """When the run's lambda has moved by more than 25 % from the one the loop factors
+        carry, swap every loop factor for one weighed with the new lambda (one update)."""
+        lam = self._odo.scale
+        if abs(math.log(lam / self._lam)) <= math.log(1.25) or self._est_id is None:
+            return
+        self._lam = lam
+        loops = {(e.from_id, e.to_id) for e in self._graph.loops}
+        factors = self._isam.getFactorsUnsafe()
+        remove = []
+        for i in range(factors.size()):
+            if not factors.exists(i):
+                continue
+            f = factors.at(i)
+            keys = tuple(f.keys())
+            if len(keys) == 2 and keys in loops and isinstance(f, gtsam.BetweenFactorPose2):
+                remove.append(i)
+        graph = gtsam.NonlinearFactorGraph()
+        for e in self._graph.loops:
+            graph.add(
+                gtsam.BetweenFactorPose2(
+                    e.from_id, e.to_id, _gtsam_pose(e.relative), self._loop_noise(e.covariance)
+                )
+            )
+        self._isam.update(graph, gtsam.Values(), remove)
+        self.counters["isam_updates"] += 1
+        self.counters["loops_reweighed"] += 1
+        self._latest_estimate = None
+        self._chain_fresh = False
+        log.info("odometry noise scale now %.3g: %d loop factors reweighed", lam, len(remove))
 
     def _take_ready_pending(
         self, factors: tuple[gtsam.NonlinearFactorGraph, gtsam.Values]
@@ -611,8 +664,8 @@ class PoseGraphBackend:
         self._pending = keep
         return (graph, values), added, routed
 
-    def _make_kernel(self) -> gtsam.noiseModel.mEstimator.Base | None:
-        kind, k = self._p.robust_kernel, self._p.robust_kernel_scale
+    def _make_kernel(self, factor: float = 1.0) -> gtsam.noiseModel.mEstimator.Base | None:
+        kind, k = self._p.robust_kernel, self._p.robust_kernel_scale * factor
         if kind == "cauchy":
             return gtsam.noiseModel.mEstimator.Cauchy.Create(k)
         if kind == "huber":
@@ -640,6 +693,7 @@ class PoseGraphBackend:
         return self._latest_estimate
 
     def _extra_iterations(self) -> None:
+        self._reweigh_loops()
         self.iterate(self._p.loop_extra_iterations)
 
     def iterate(self, n: int = 1) -> None:
@@ -712,9 +766,18 @@ class PoseGraphBackend:
 
     # ------------------------------------------------------------------ graph access
     def pose_graph(self) -> PoseGraph:
-        """The graph as built (odometry poses, odometry and loop edges), for writing as g2o."""
+        """The graph as built (odometry poses, odometry and loop edges), for writing as g2o.
+        Odometry edges carry the noise the graph weighs them with: the model times lambda."""
         g = self._graph
-        return PoseGraph(dict(g.poses), dict(g.stamps), list(g.odometry), list(g.loops))
+        return PoseGraph(dict(g.poses), dict(g.stamps), self._scaled_odometry(), list(g.loops))
+
+    def _scaled_odometry(self) -> list[Edge]:
+        lam = self._lam
+        if lam == 1.0:
+            return list(self._graph.odometry)
+        return [
+            Edge(e.from_id, e.to_id, e.relative, e.covariance * lam) for e in self._graph.odometry
+        ]
 
     def factor_graph(self) -> gtsam.NonlinearFactorGraph:
         """All factors given to iSAM2 so far (a copy of its nonlinear graph)."""
@@ -738,12 +801,13 @@ class PoseGraphBackend:
         return "" if kind not in ("cauchy", "huber") else f"{kind}:{self._p.robust_kernel_scale!r}"
 
     def map_factors(self) -> list[MapFactor]:
-        """Every factor in the graph (priors, odometry, loops) with its noise."""
+        """Every factor in the graph (priors, odometry, loops) with its noise (odometry: the
+        model times lambda, as in `pose_graph`)."""
         robust = self.robust_text()
         out = list(self._priors)
         out += [
             MapFactor("odometry", e.from_id, e.to_id, e.relative, e.covariance)
-            for e in self._graph.odometry
+            for e in self._scaled_odometry()
         ]
         out += [
             MapFactor("loop", e.from_id, e.to_id, e.relative, e.covariance, robust)
@@ -760,6 +824,9 @@ class PoseGraphBackend:
         """The graph of a saved map, started at its optimised poses; every keyframe given
         afterwards starts a new session (its own odometry frame)."""
         backend = cls(params)
+        # The map's odometry factors carry the scale it was built with; the sessions on top of
+        # it keep the model as configured (lambda = 1), so the two stay comparable.
+        backend._odo = OdometryConsistency(params, adaptive=False)
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         g = backend._graph
@@ -809,9 +876,11 @@ class PoseGraphBackend:
     def from_pose_graph(cls, params: BackendParams, graph: PoseGraph) -> PoseGraphBackend:
         """Rebuild a backend from a stored graph (e.g. read from g2o), keeping its covariances.
 
-        Loop edges get the robust kernel of `params`; g2o files do not store one.
+        Loop edges get the robust kernel of `params`; g2o files do not store one. The odometry
+        noise scale stays 1: the edges carry their own covariances, not the noise model's.
         """
         backend = cls(params)
+        backend._odo = OdometryConsistency(params, adaptive=False)
         ids = graph.ids
         if not ids:
             return backend

@@ -35,6 +35,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .candidates import CandidateIndex, dense_row
+from .closure_gate import ClosureGate
 from .fingerprint import Fingerprint
 from .map_store import WifiMap
 from .params import Config
@@ -201,6 +202,9 @@ class LoopClosureDetector:
         self._held: list[LoopClosure] = []
         self.thresholds = AdaptiveThresholds(cfg.section("detection"), cfg.section("verification"))
         self._xy = np.zeros((64, 2))  # odometry positions by id, grown by doubling
+        self.gate = ClosureGate(
+            cfg.section("backend"), cfg["verification.odometry_gate_probability"]
+        )
 
     # --- sessions -------------------------------------------------------------------------
     def start_session(self) -> list[LoopClosure]:
@@ -220,6 +224,7 @@ class LoopClosureDetector:
             self._begin(kf)
             self.index.add(kf.id, kf.travelled_distance_m + self._travel_offset, kf.fingerprint)
             self._remember_xy(kf)
+            self.gate.add_keyframe(kf)
             self.keyframes.append(kf)
             self.best_similarity.append(0.0)
         self.map_keyframes = len(wmap.keyframes)
@@ -326,6 +331,9 @@ class LoopClosureDetector:
         if self.relocaliser is not None:
             out.update(self.relocaliser.counters)
         out["keyframes"] = len(self.keyframes)
+        if self.gate.held:
+            out["held_inconsistent_with_odometry"] = self.gate.held
+            out["released_with_a_partner"] = self.gate.released
         return out
 
     def _count(self, reason: str, n: int = 1) -> None:
@@ -357,6 +365,7 @@ class LoopClosureDetector:
         self.verifier.min_mean_match_sim = self.thresholds.min_mean_match_similarity
         cand = self.index.select(ids, sims)
         self.index.add(kf.id, travelled, kf.fingerprint)
+        self.gate.add_keyframe(kf)
         self.keyframes.append(kf)
         self._last_stamp = kf.stamp
         out += self._relocalise(kf, ids, sims)
@@ -401,8 +410,13 @@ class LoopClosureDetector:
         self._xy[kf.id] = (kf.pose.x, kf.pose.y)
 
     def threshold_report(self) -> dict[str, float | int | str]:
-        """What the run chose for its similarity thresholds, and why (core/thresholds.py)."""
-        return self.thresholds.report()
+        """What the run chose for its similarity thresholds, and why (core/thresholds.py), and
+        its odometry noise scale and the closures the odometry gate holds
+        (core/closure_gate.py)."""
+        out = self.thresholds.report()
+        out["odometry_noise_scale"] = round(self.gate.consistency.scale, 4)
+        out["closures_held"] = self.gate.waiting
+        return out
 
     def flush(self) -> list[LoopClosure]:
         """End of data: verify everything pending (windows clipped) and decide all closures."""
@@ -431,7 +445,7 @@ class LoopClosureDetector:
                     self._count(v.reason)
         self._drop_rows()
         out = []
-        for c in self._nms.decide(frontier):
+        for c in self.gate.admit(self._nms.decide(frontier), self.keyframes):
             c.detected_stamp = self._last_stamp
             if self.is_inter_session(c):
                 if self._placing(self.keyframes[c.to_id]):

@@ -546,6 +546,18 @@ class VerificationParams(Section):
         0,
         10000,
     )
+    odometry_gate_probability: float = param(
+        0.99,
+        "A closure whose correction lies outside this probability of what the odometry can "
+        "have drifted between its two keyframes (chi-square of the position innovation "
+        "against the closure's covariance plus the backend's odometry noise model, scaled "
+        "as the backend scales it) is held, and published only when a second held closure "
+        "agrees with it through the odometry between their ends (pairwise consistency): a "
+        "real drift is corrected by every closure after it, a look-alike stays alone. "
+        "Closures between sessions are not gated. 1 turns the gate off.",
+        0.5,
+        1.0,
+    )
 
 
 # --- relocalisation: a new session placed in a loaded map (core/relocaliser.py) ---
@@ -702,6 +714,22 @@ class BackendParams(Section):
         "heading.",
         1e-05,
         10.0,
+    )
+    odom_noise_scale: str = param(
+        "adaptive",
+        "adaptive: the odometry noise model's covariance is multiplied by a factor "
+        "lambda estimated from the run's own closures (the maximum a posteriori value given"
+        " their position innovations against the odometry, under a log-normal prior of "
+        "odom_noise_scale_prior around 1), so odometry that drifts less than the model says "
+        "is trusted more and closures bend it less; fixed: lambda = 1.",
+        choices=("adaptive", "fixed"),
+    )
+    odom_noise_scale_prior: float = param(
+        4.0,
+        "How far (a factor, one sigma of the log-normal prior) lambda may be from 1 before "
+        "any closure is seen; the closures' evidence grows with their number.",
+        1.01,
+        1000.0,
     )
     robust_kernel: str = param(
         "cauchy",
