@@ -33,6 +33,7 @@ SCRIPTS = [
     ("live", "bench_live.py"),
     ("memory", "bench_memory.py"),
     ("long_session", "bench_long_session.py"),
+    ("live_memory", "bench_live_memory.py"),
     ("real_data", "real_data.py"),
     ("maps", "bench_maps.py"),
     ("relocalisation", "relocalisation.py"),
@@ -44,6 +45,7 @@ TIMEOUT_S = {
     "live": 300,
     "memory": 600,
     "long_session": 5400,
+    "live_memory": 1800,
     "real_data": 3600,
     "maps": 600,
     "relocalisation": 3600,
@@ -220,6 +222,24 @@ def goals(results: dict[str, dict | None]) -> list[dict]:
             f"{wl.fmt(r['mb_per_1000_keyframes'])} MB per 1 000 keyframes",
             name=f"long_session_{tag}_peak_rss",
         )
+    # issue 15 §5: the live nodes' memory over a long replayed session (bench_live_memory.py)
+    lm = _get(results.get("live_memory"), "row")
+    if lm:
+        h = lm["duration_s"] / 3600
+        for node in ("loop", "backend"):
+            g = lm[f"{node}_mb_per_1000_keyframes"]
+            first, second = g.get("first_half"), g.get("second_half")
+            row(
+                7,
+                f"live {node} node, {h:g} h replayed, RSS growth per 1 000 keyframes, 2nd half",
+                "flat apart from the map (2nd half <= 1.25x 1st)",
+                second,
+                "MB",
+                None if first is None or second is None else second <= 1.25 * max(first, 0.0),
+                f"1st half {wl.fmt(first)} MB; RSS end {wl.fmt(lm[f'{node}_rss_mb']['end'])} MB; "
+                f"{lm['keyframes']:,} keyframes at {lm['rate']:g}x",
+                name=f"live_memory_{node}_growth",
+            )
     # issue 11 §4: maps and relocalisation
     maps, reloc = results.get("maps"), results.get("relocalisation")
     big = (maps or {}).get("rows", [None])[-1] if maps else None

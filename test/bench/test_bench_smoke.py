@@ -219,6 +219,25 @@ def test_long_session_smoke(tmp_path):
     assert rows["long_session_1min_wall"]["met"] is None  # the goal is for 4 h
 
 
+@pytest.mark.ros
+@pytest.mark.timing
+def test_live_memory_smoke(tmp_path):
+    pytest.importorskip("rclpy")
+    pytest.importorskip("wifi_loop_closure_msgs.msg")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    dom = 230 + os.getpid() % 3  # clear of bench_live's smoke and the node tests' ids
+    d = _smoke("bench_live_memory.py", tmp_path, "--domain-id", str(dom), env=env, timeout=300)
+    r = d["row"]
+    assert r["exit_codes"] == {"loop": 0, "backend": 0}
+    assert r["keyframes"] > 100 and r["backend_rss_mb"]["end"] > 50
+    assert len(d["samples"]) >= 5  # RSS sampled over the replay, once a second
+    sys.path.insert(0, str(BENCH))
+    import run_all
+
+    rows = {r["name"]: r for r in run_all.goals({"live_memory": d})}
+    assert rows["live_memory_backend_growth"]["unit"] == "MB"
+
+
 def test_maps_smoke(tmp_path):
     d = _smoke("bench_maps.py", tmp_path)
     (row,) = d["rows"]

@@ -1,0 +1,243 @@
+"""Figure 7: the live nodes' memory over a long simulated session (issue 15 §5).
+
+A simulated session (`wifi-lc simulate --duration-s S`, seed 0, written as a bag, not timed)
+is replayed by `wifi-lc replay --rate R` (with /clock) into the loop-closure node and the
+backend node, each in its own process with default parameters and use_sim_time, on their own
+ROS_DOMAIN_ID on loopback. Every second this process samples both nodes' RSS
+(/proc/PID/status VmRSS) and the keyframes and closures the backend's status reports. The
+figure gives each node's RSS at 1/4, 1/2 and the end of the session, and its growth per 1 000
+keyframes over the first and the second half: memory that stays flat apart from the map
+itself grows at the same rate in both halves (the map: keyframes, fingerprints, index, graph),
+while a leak or a super-linear structure grows faster in the second.
+
+A replay that outruns the nodes loses messages (counted by the nodes as sequence gaps); the
+figure reports how many keyframes the backend got of those the session has.
+
+    python bench/bench_live_memory.py [--smoke] [--hours 1] [--rate 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import workload as wl
+
+NAME = "live_memory"
+
+
+def _rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 60.0) -> int | None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
+
+
+def _growth(samples: list[dict], node: str, lo: float, hi: float) -> float | None:
+    """RSS growth of `node` per 1 000 keyframes between keyframe fractions lo and hi (MB)."""
+    n_end = samples[-1]["keyframes"] if samples else 0
+    sel = [s for s in samples if lo * n_end <= s["keyframes"] <= hi * n_end and s[node]]
+    if len(sel) < 2 or sel[-1]["keyframes"] == sel[0]["keyframes"]:
+        return None
+    return 1000.0 * (sel[-1][node] - sel[0][node]) / (sel[-1]["keyframes"] - sel[0]["keyframes"])
+
+
+def _at(samples: list[dict], node: str, frac: float) -> float | None:
+    n_end = samples[-1]["keyframes"] if samples else 0
+    for s in samples:
+        if s["keyframes"] >= frac * n_end and s[node]:
+            return s[node]
+    return None
+
+
+def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from wifi_loop_closure import topics
+    from wifi_loop_closure.nodes import qos
+
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        PYTHONUNBUFFERED="1",
+    )
+    status: dict[str, dict] = {"loop": {}, "backend": {}}
+    samples: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="wlc_livemem_") as tmp:
+        bag = Path(tmp) / "session"
+        subprocess.run(
+            [sys.executable, "-m", "wifi_loop_closure.cli.main", "simulate", "--out", tmp]
+            + ["--name", bag.name, "--duration-s", str(duration_s), "--quiet"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            timeout=timeout_s,
+        )
+        logs = {n: open(Path(tmp) / f"{n}.log", "w+") for n in ("loop", "backend")}
+        procs = {
+            n: subprocess.Popen(
+                [sys.executable, "-m", f"wifi_loop_closure.nodes.{m}"]
+                + ["--ros-args", "-p", "use_sim_time:=true"],
+                env=env,
+                stdout=logs[n],
+                stderr=subprocess.STDOUT,
+            )
+            for n, m in (("loop", "loop_closure_node"), ("backend", "backend_node"))
+        }
+        replay = None
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        started = time.monotonic()
+        try:
+            listener = rclpy.create_node("bench_live_memory", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(listener)
+            for n, topic in (("loop", topics.LOOP_STATUS), ("backend", topics.BACKEND_STATUS)):
+                listener.create_subscription(
+                    String,
+                    topic,
+                    lambda m, n=n: status[n].update(json.loads(m.data)),
+                    qos.latched_qos(),
+                )
+            deadline = time.monotonic() + 90.0
+            while not all(status.values()) and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            if not all(status.values()):
+                raise RuntimeError("the nodes did not come up")
+
+            def sample() -> None:
+                be = status["backend"].get("counters", {}).get("backend", {})
+                samples.append(
+                    {
+                        "t_s": time.monotonic() - started,
+                        "keyframes": int(be.get("keyframes_added", 0)),
+                        "loops": int(be.get("loops_added", 0))
+                        + int(be.get("loops_added_from_pending", 0)),
+                        "loop": _rss_mb(procs["loop"].pid),
+                        "backend": _rss_mb(procs["backend"].pid),
+                    }
+                )
+
+            replay = subprocess.Popen(
+                [sys.executable, "-m", "wifi_loop_closure.cli.main", "replay", str(bag)]
+                + ["--rate", str(rate), "--topics", topics.ODOM, topics.FINGERPRINT]
+                + ["--wait-for-subscribers", "60"],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            deadline = time.monotonic() + timeout_s
+            next_sample = time.monotonic()
+            quiet_since = None
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                if time.monotonic() >= next_sample:
+                    sample()
+                    next_sample += 1.0
+                    # after the replay: wait while the nodes still work through a backlog
+                    if replay.poll() is not None and len(samples) > 1:
+                        moved = samples[-1]["keyframes"] != samples[-2]["keyframes"]
+                        quiet_since = None if moved else (quiet_since or time.monotonic())
+                        if quiet_since and time.monotonic() - quiet_since > 5.0:
+                            break
+            if replay.poll() is None:
+                replay.kill()
+            _, err = replay.communicate()
+            listener.destroy_node()
+            ex.shutdown()
+        finally:
+            rclpy.shutdown(context=ctx)
+            if replay is not None and replay.poll() is None:
+                replay.kill()
+            codes = {n: _stop(p) for n, p in procs.items()}
+            for f in logs.values():
+                f.close()
+    replayed = json.loads(err.strip().splitlines()[-1]) if err.strip() else {}
+    sim_keyframes = round(duration_s / 3600.0 * 3570)  # the simulator's rate (figure 6)
+    row: dict = {
+        "duration_s": duration_s,
+        "rate": rate,
+        "wall_s": samples[-1]["t_s"] if samples else None,
+        "keyframes": samples[-1]["keyframes"] if samples else 0,
+        "loop_closures": samples[-1]["loops"] if samples else 0,
+        "expected_keyframes_approx": sim_keyframes,
+        "replay": replayed,
+        "exit_codes": codes,
+    }
+    for node in ("loop", "backend"):
+        row[f"{node}_rss_mb"] = {
+            "quarter": _at(samples, node, 0.25),
+            "half": _at(samples, node, 0.5),
+            "end": _at(samples, node, 1.0),
+            "peak": max((s[node] for s in samples if s[node]), default=None),
+        }
+        row[f"{node}_mb_per_1000_keyframes"] = {
+            "first_half": _growth(samples, node, 0.05, 0.5),
+            "second_half": _growth(samples, node, 0.5, 1.0),
+        }
+    return {"row": row, "samples": samples}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--smoke", action="store_true", help="five simulated minutes")
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--rate", type=float, default=20.0, help="replay speed factor")
+    ap.add_argument("--timeout-s", type=float, default=3600.0)
+    ap.add_argument(
+        "--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 1 + os.getpid() % 100))
+    )
+    ap.add_argument("--out", type=Path, default=None, help="JSON folder (bench/results)")
+    args = ap.parse_args(argv)
+    duration = 300.0 if args.smoke else 3600.0 * args.hours
+    res = run(duration, args.rate, args.domain_id, args.timeout_s)
+    r = res["row"]
+    wl.print_table(
+        f"Figure 7: live nodes' RSS over a {duration / 3600:.2f} h session replayed at "
+        f"{args.rate:g}x ({r['keyframes']} keyframes, {r['loop_closures']} closures)",
+        ["node", "RSS 1/4 (MB)", "RSS 1/2 (MB)", "RSS end (MB)", "MB/1k kf 1st half", "2nd half"],
+        [
+            [
+                node,
+                r[f"{node}_rss_mb"]["quarter"],
+                r[f"{node}_rss_mb"]["half"],
+                r[f"{node}_rss_mb"]["end"],
+                r[f"{node}_mb_per_1000_keyframes"]["first_half"],
+                r[f"{node}_mb_per_1000_keyframes"]["second_half"],
+            ]
+            for node in ("loop", "backend")
+        ],
+    )
+    res.update(figure=7, name=NAME, smoke=args.smoke)
+    print(f"wrote {wl.write_json(NAME, res, args.out)}")
+    return 0 if r["keyframes"] > 0 and all(c == 0 for c in r["exit_codes"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
