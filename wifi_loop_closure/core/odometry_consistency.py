@@ -143,8 +143,10 @@ class OdometryConsistency:
         self._chains: dict[int, _Chain] = {}
         self._where: dict[int, tuple[int, int]] = {}  # keyframe id -> (session, index)
         self._last: dict[int, tuple[Pose2, float]] = {}  # session -> latest pose, travelled
-        self._accepted: list[Innovation] = []
+        # lambda's negative log posterior on a log grid, one term added per accepted closure
+        # (O(grid) each, whatever the number of closures)
         self._grid = np.exp(np.linspace(math.log(1e-2), math.log(1e2), 161))
+        self._cost = 0.5 * (np.log(self._grid) / self._prior) ** 2
         self._lam = 1.0
 
     def add_keyframe(self, kf_id: int, session: int, pose: Pose2, travelled_m: float) -> None:
@@ -198,23 +200,17 @@ class OdometryConsistency:
 
     def accept(self, inn: Innovation) -> float:
         """An accepted closure's innovation enters the estimate; returns the new lambda."""
-        self._accepted.append(inn)
-        if self._adaptive:
-            self._lam = self._map_scale()
+        if not self._adaptive:
+            return self._lam
+        # eigen-decomposition of O in the closure covariance's metric: log det (up to a
+        # constant) and chi-square of S_c + lam O for every lam of the grid at once
+        lc = np.linalg.cholesky(inn.closure_cov)
+        li = np.linalg.inv(lc)
+        m = li @ inn.odometry_cov @ li.T
+        ev, vec = np.linalg.eigh(0.5 * (m + m.T))
+        ev = np.maximum(ev, 0.0)
+        z = vec.T @ (li @ inn.d)
+        den = 1.0 + np.outer(self._grid, ev)  # (G, 2)
+        self._cost += 0.5 * (np.sum(np.log(den), axis=1) + np.sum(z * z / den, axis=1))
+        self._lam = float(self._grid[int(np.argmin(self._cost))])
         return self._lam
-
-    def _map_scale(self) -> float:
-        grid = self._grid
-        cost = 0.5 * (np.log(grid) / self._prior) ** 2
-        for inn in self._accepted:
-            # eigen-decomposition of O in the closure covariance's metric: det and chi-square
-            # of S_c + lam O for every lam at once
-            lc = np.linalg.cholesky(inn.closure_cov)
-            li = np.linalg.inv(lc)
-            m = li @ inn.odometry_cov @ li.T
-            ev, vec = np.linalg.eigh(0.5 * (m + m.T))
-            ev = np.maximum(ev, 0.0)
-            z = vec.T @ (li @ inn.d)
-            den = 1.0 + np.outer(grid, ev)  # (G, 2)
-            cost += 0.5 * (np.sum(np.log(den), axis=1) + np.sum(z * z / den, axis=1))
-        return float(grid[int(np.argmin(cost))])
