@@ -326,4 +326,6 @@ def start_replay(bag: Path, domain: int, rate: float, wait_s: float = 30.0) -> s
         topics.FINGERPRINT,
         "--wait-for-subscribers",
         str(scaled(wait_s)),
+        "--drain-timeout",
+        str(scaled(60)),
     )

@@ -142,20 +142,22 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
             ), "replay did not finish"
             _, err = replay.communicate()
             assert replay.returncode == 0, err
-            assert json.loads(err.strip().splitlines()[-1])["published"] == {
-                "/odom": n_odom,
-                "/wifi/fingerprint": n_scans,
-            }
+            summary = json.loads(err.strip().splitlines()[-1])
+            assert summary["published"] == {"/odom": n_odom, "/wifi/fingerprint": n_scans}
+            # the nodes acknowledged every message before the replay left (it could resend)
+            assert summary["unacknowledged"] == [], err
             # every message consumed before the end-of-run flush (nothing dropped)
-            assert spin_while_progressing(
+            consumed = spin_while_progressing(
                 ex,
                 lambda: loop_node().get("messages_in") == n_odom + n_scans,
                 lambda: loop_node().get("messages_in"),
                 30,
-            ), (
-                loop_node(),
-                n_odom + n_scans,
             )
+            if not consumed:
+                print("REPLAY STDERR:\n" + err)
+                for name, lines in log_tails(logs, 200).items():
+                    print(f"LOG {name}:\n" + "\n".join(lines))
+            assert consumed, (loop_node(), n_odom + n_scans)
             flush.publish(Empty())
             n_ref = len(ref.closures)
             assert spin_until(

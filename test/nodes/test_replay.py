@@ -446,3 +446,75 @@ def test_wait_topics_must_be_replayed(bag_with_ground_truth):
         timeout=scaled(60),
     )
     assert proc.returncode == 2 and "--wait-topics not replayed: /nope" in proc.stderr
+
+
+FROZEN_LISTENER = """
+import rclpy
+from nav_msgs.msg import Odometry
+from wifi_loop_closure.nodes import qos
+rclpy.init()
+node = rclpy.create_node("frozen_listener")
+got = []
+def on_odom(_m):
+    if not got:
+        print("got", flush=True)
+    got.append(1)
+node.create_subscription(Odometry, "/odom", on_odom, qos.replay_qos(1000))
+rclpy.spin(node)
+"""
+
+
+@pytest.mark.timing
+def test_a_subscriber_that_stops_acknowledging_is_named_and_exits_3(bag):
+    """A subscriber frozen mid-replay (SIGSTOP: its middleware threads stop too) cannot
+    acknowledge; the replay must not report a clean delivery it cannot vouch for."""
+    dom = domain_id(38)
+    listener = subprocess.Popen(
+        [sys.executable, "-c", FROZEN_LISTENER],
+        env=dict(os.environ, ROS_DOMAIN_ID=str(dom)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    proc = None
+    try:
+        proc = _replay(bag, dom, "--topics", "/odom", "--rate", "0.5", "--drain-timeout", "1")
+        assert listener.stdout is not None
+        assert listener.stdout.readline().strip() == "got"  # matched and receiving
+        listener.send_signal(signal.SIGSTOP)
+        rc, _out, err = _finish(proc, timeout=60)
+    finally:
+        listener.send_signal(signal.SIGCONT)
+        listener.kill()
+        listener.wait()
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+    assert rc == 3, err
+    summary = json.loads(err.strip().splitlines()[-1])
+    assert summary["unacknowledged"] == ["/odom"]
+    assert summary["published"] == {"/odom": N_ODOM}
+    assert "/odom: not every subscriber acknowledged within 1 s" in err
+
+
+def test_replay_summary_says_everything_was_acknowledged(bag):
+    dom = domain_id(39)
+    with ros_context(dom) as ctx:
+        ls = Listener(ctx)
+        proc = _replay(bag, dom, "--rate", "20")
+        try:
+            assert spin_until(ls.ex, lambda: proc.poll() is not None, 60)
+            rc, _out, err = _finish(proc)
+        finally:
+            ls.close()
+    assert rc == 0, err
+    summary = json.loads(err.strip().splitlines()[-1])
+    assert summary["unacknowledged"] == []
+    assert summary["drain_s"] >= 0.0
+
+
+def test_negative_drain_timeout_is_one_clear_error(bag):
+    dom = domain_id(39)
+    rc, _out, err = _finish(_replay(bag, dom, "--drain-timeout", "-1"))
+    assert rc != 0
+    assert "--drain-timeout must be >= 0 s" in err
+    assert "Traceback" not in err

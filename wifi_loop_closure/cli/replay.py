@@ -13,6 +13,9 @@ import sys
 
 from wifi_loop_closure.cli.errors import CliError
 
+# Played to the end, but a subscriber had not acknowledged everything when the replay exited.
+EXIT_UNACKNOWLEDGED = 3
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -72,6 +75,15 @@ def register(subparsers) -> None:
         help="with --wait-for-subscribers: the topics (as published, after "
         "--remap) that must have a subscriber before playing",
     )
+    p.add_argument(
+        "--drain-timeout",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="at the end, wait at most this long for every subscriber to acknowledge "
+        "every message (default 60); if one did not, the summary names the topic and "
+        f"the exit code is {EXIT_UNACKNOWLEDGED} (0 after Ctrl-C, which cuts the wait short)",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary line at the end")
     p.set_defaults(func=run)
 
@@ -104,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
                 depth=args.qos_depth,
                 wait_for_subscribers_s=args.wait_for_subscribers,
                 wait_topics=args.wait_topics,
+                drain_timeout_s=args.drain_timeout,
             )
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, lambda *_: player.stop.set())
@@ -120,12 +133,16 @@ def run(args: argparse.Namespace) -> int:
                         "skipped_topics": stats.skipped_topics,
                         "wall_s": round(stats.wall_s, 6),
                         "max_late_s": round(stats.max_late_s, 6),
+                        "unacknowledged": stats.unacknowledged,
+                        "drain_s": round(stats.drain_s, 3),
+                        "interrupted": stats.interrupted,
                     }
                 ),
                 file=sys.stderr,
             )
         node.destroy_node()
-        return 0
+        # interrupted on purpose: the user cut the wait short, the summary still names the topics
+        return EXIT_UNACKNOWLEDGED if stats.unacknowledged and not stats.interrupted else 0
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -62,6 +62,12 @@ class ReplayStats:
     last_stamp_ns: int = 0
     wall_s: float = 0.0  # the last play's span on the wall clock, first to last message
     max_late_s: float = 0.0  # the most a message went out after its scheduled time
+    # Topics whose subscribers had not acknowledged every message when the replay ended: what
+    # was still unacknowledged may be lost when this process exits (reliable delivery is only
+    # as good as the writer that can resend).
+    unacknowledged: list[str] = field(default_factory=list)
+    drain_s: float = 0.0  # how long the end waited for those acknowledgements
+    interrupted: bool = False  # ended by a signal (Ctrl-C): the wait was cut short on purpose
 
 
 LATE_WARNING_S = 0.5  # behind schedule by more than this: the machine cannot keep up with --rate
@@ -116,6 +122,7 @@ class BagPlayer:
         depth: int = 1000,
         wait_for_subscribers_s: float = 0.0,
         wait_topics: Sequence[str] = (),
+        drain_timeout_s: float = DRAIN_S,
     ):
         if not rate > 0.0:
             raise ReplayError(f"--rate must be > 0, got {rate}")
@@ -123,6 +130,9 @@ class BagPlayer:
             raise ReplayError(f"--start-offset must be >= 0, got {start_offset_s}")
         if clock_hz < 0.0:
             raise ReplayError(f"--clock must be >= 0 Hz, got {clock_hz}")
+        if drain_timeout_s < 0.0:
+            raise ReplayError(f"--drain-timeout must be >= 0 s, got {drain_timeout_s}")
+        self.drain_timeout_s = float(drain_timeout_s)
         self.node = node
         self.path = Path(bag)
         self.rate = float(rate)
@@ -258,7 +268,7 @@ class BagPlayer:
                     f"this machine cannot keep up with --rate {self.rate:g} (messages went "
                     f"out late, none was dropped)"
                 )
-            self._drain()
+            self._drain(self.drain_timeout_s)
         finally:
             reader.close()
         return self.stats
@@ -285,8 +295,10 @@ class BagPlayer:
 
     def _drain(self, timeout_s: float = DRAIN_S) -> None:
         """Reliable delivery: wait until subscribers acknowledged everything (a busy subscriber
-        only delays the end; bounded for a dead one, and Ctrl-C ends the wait)."""
-        deadline = time.monotonic() + timeout_s
+        only delays the end; bounded for a dead one, and Ctrl-C ends the wait). What is still
+        unacknowledged at the end is named in the stats, never passed over in silence."""
+        started = time.monotonic()
+        deadline = started + timeout_s
         for pub in {id(p): p for p in self._pubs.values()}.values():
             while not pub.wait_for_all_acked(Duration(nanoseconds=500_000_000)):
                 if self.stop.is_set() or time.monotonic() >= deadline:
@@ -294,6 +306,10 @@ class BagPlayer:
                         "before the interrupt" if self.stop.is_set() else f"within {timeout_s:g} s"
                     )
                     self.node.get_logger().warning(
-                        f"{pub.topic_name}: not every subscriber acknowledged {until}"
+                        f"{pub.topic_name}: not every subscriber acknowledged {until}; "
+                        f"what was unacknowledged may be lost when the replay exits"
                     )
+                    self.stats.unacknowledged.append(pub.topic_name)
                     break
+        self.stats.drain_s = time.monotonic() - started
+        self.stats.interrupted = self.stop.is_set()
