@@ -113,6 +113,43 @@ def test_adaptive_odometry_scale_takes_closures_a_tight_kernel_would_lose():
     assert ate(adaptive) * 3 < ate(fixed), (ate(adaptive), ate(fixed))
 
 
+def test_odometry_scale_is_the_same_map_as_scaled_odometry_factors(drift):
+    # lambda is applied to the loop factors (covariance / lambda, kernel scale * sqrt(lambda)),
+    # which must give the optimum of the odometry factors scaled by lambda, with the Cauchy
+    # kernel and with no loop factor left twice in the graph after a reweigh.
+    odom, trav = drift
+    exact = {**HONEST, "backend.relinearize_threshold": 1e-6, "backend.loop_extra_iterations": 4}
+    adaptive = run(Config(exact), odom, trav, false=FALSE)
+    adaptive.iterate(20)
+    lam = adaptive.odometry_noise_scale
+    assert lam > 2.0 and adaptive.counters["loops_reweighed"] >= 1, lam
+    n_factors = 1 + len(adaptive.pose_graph().odometry) + len(adaptive.pose_graph().loops)
+    assert adaptive.factor_graph().size() == n_factors
+    s = math.sqrt(lam)
+    scaled = {
+        k: Config()[k] * s if k not in HONEST else HONEST[k] * s
+        for k in (
+            "backend.prior_sigma_xy_m",
+            "backend.prior_sigma_yaw_rad",
+            "backend.odom_sigma_xy_min_m",
+            "backend.odom_sigma_xy_per_m",
+            "backend.odom_sigma_yaw_min_rad",
+            "backend.odom_sigma_yaw_per_m",
+            "backend.odom_sigma_yaw_per_rad",
+        )
+    }
+    fixed = run(
+        Config({**exact, **scaled, "backend.odom_noise_scale": "fixed"}), odom, trav, false=FALSE
+    )
+    fixed.iterate(20)
+    a, b = adaptive.optimized_array()[1], fixed.optimized_array()[1]
+    assert np.max(np.abs(a - b)) < 1e-6
+    # and the graph written out (odometry edges at lambda x the model) is that same graph
+    assert np.allclose(
+        adaptive.pose_graph().odometry[3].covariance, fixed.pose_graph().odometry[3].covariance
+    )
+
+
 def test_isam2_matches_batch_levenberg_marquardt(drift):
     # The default relinearisation threshold (0.1) leaves ~1e-2 m; 1e-6, with the robust
     # reweighting given a few more updates after each closure, makes iSAM2 exact.
