@@ -31,9 +31,12 @@ from wifi_loop_closure_msgs.msg import LoopClosure as LoopClosureMsg
 EMPTY = Fingerprint(0.0, (), np.zeros(0))
 # The synthetic square below drifts 2.5 cm per metre: tell the backend so (its defaults model
 # the datasets' drift, tighter), as the core's backend tests do.
+# Odometry noise set by hand for the square's drift; held at that scale (one closure would
+# otherwise set the run's odometry noise scale, backend.odom_noise_scale).
 SQUARE_DRIFT = [
     Parameter("backend.odom_sigma_xy_min_m", value=0.05),
     Parameter("backend.odom_sigma_xy_per_m", value=0.05),
+    Parameter("backend.odom_noise_scale", value="fixed"),
 ]
 
 
