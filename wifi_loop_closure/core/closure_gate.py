@@ -14,11 +14,16 @@ Published closures' innovations feed lambda, so the gate and the backend's odome
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
+
+import numpy as np
 
 from .odometry_consistency import Innovation, OdometryConsistency, chi2_2dof_quantile
 from .params import BackendParams
 from .types import Keyframe, LoopClosure
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -67,12 +72,28 @@ class ClosureGate:
                 if self.consistency.pair_chi2(inn, h.innovation, lam) <= self._threshold
             ]
             if not partners:
+                log.info(
+                    "closure %d->%d held: %.1f m from the odometry, chi-square %.1f > %.1f "
+                    "(odometry noise scale %.3g); published if a second one agrees",
+                    c.from_id,
+                    c.to_id,
+                    float(np.hypot(*inn.d)),
+                    inn.chi2(lam),
+                    self._threshold,
+                    lam,
+                )
                 self.held += 1
                 self._held.append(_Held(c, inn))
                 if len(self._held) > self._max_held:
                     self._held.pop(0)
                     self.dropped += 1
                 continue
+            log.info(
+                "closure %d->%d confirms %d held closure(s): published together",
+                c.from_id,
+                c.to_id,
+                len(partners),
+            )
             for h in partners:
                 self._held.remove(h)
                 self.consistency.accept(h.innovation)
