@@ -127,6 +127,7 @@
       publish_lio_sam: false
       publish_tf: true
       tf_rate_hz: 20.0
+      path_period_s: 1.0
       tf_future_dating_s: 0.2
       odom_timeout_s: 1.0
       expected_scan_period_s: 5.0

@@ -616,8 +616,8 @@ class RelocalisationParams(Section):
     )
     min_inlier_fraction: float = param(
         0.6,
-        "At least this fraction of the fitted keyframes that have map candidates must match"
-        " the fit.",
+        "The keyframes that match the fit must stand for at least this fraction of the path"
+        " of the fitted keyframes that have map candidates.",
         0.0,
         1.0,
     )

@@ -18,7 +18,8 @@ in several look-alike places:
 - its support is the summed similarity of the track's keyframes that have a candidate
   within `inlier_m` of where it puts them; the best is refitted (weighted least squares on
   the nearest candidates) and accepted when
-  - at least `min_inliers` keyframes and `min_inlier_fraction` of those with candidates match,
+  - at least `min_inliers` keyframes match, standing for `min_inlier_fraction` of the path
+    of those with candidates,
   - the matched keyframes stand for `min_travel_m` of odometry path (each for half the way
     to its neighbours, at most `inlier_m` per side) and have some spread,
   - the latest keyframe is one of them, and their mean similarity reaches
@@ -200,7 +201,8 @@ class Relocaliser:
         )
         rival_support = self._rival_support(fit, angles, trans, support, xy, cand, csim, weight)
         used = np.flatnonzero(inl)
-        if len(used) < p.min_inliers or len(used) < p.min_inlier_fraction * len(with_cand):
+        # fractions of path, not of keyframes: a robot standing still adds no evidence
+        if len(used) < p.min_inliers or path[used].sum() < p.min_inlier_fraction * path.sum():
             self._count("relocalisation_too_few_inliers")
             return None
         ids = np.asarray(with_cand)[used]
