@@ -49,9 +49,10 @@ try:  # a real ROS install; absent from PyPI
 except ImportError:  # pragma: no cover - depends on the install
     TransformBroadcaster = None
 
-# A path is not rebuilt sooner than this many times its last build took: the path's share of
-# the node's time stays under ~1/10 however long the session grows.
-PATH_BUILD_SHARE_INV = 10.0
+# The path and the markers hold every keyframe: neither is rebuilt sooner than this many times
+# its last build took, so their share of the node's time stays under ~1/10 each however long
+# the session grows (at 14 270 keyframes a path took 0.32 s, the markers 0.09 s).
+BUILD_SHARE_INV = 10.0
 
 THROUGHPUT = frozenset(
     {
@@ -91,6 +92,7 @@ class BackendNode(Node):
         self._path_period = ros.path_period_s
         self._path_dirty = False
         self._path_due = 0.0  # time.monotonic() before which no path is published
+        self._markers_due = 0.0  # the same for the markers
         self.create_subscription(
             KeyframeMsg, topics.relative(topics.KEYFRAMES), self._on_keyframe, qos.history_qos()
         )
@@ -261,7 +263,7 @@ class BackendNode(Node):
         self._count("paths_published")
         if self._path_period > 0:  # 0: after every change, however long the path takes
             took = time.monotonic() - start
-            self._path_due = start + max(self._path_period, PATH_BUILD_SHARE_INV * took)
+            self._path_due = start + max(self._path_period, BUILD_SHARE_INV * took)
 
     def _corrected_odometry(self, msg, corrected: Pose2) -> Odometry:
         out = Odometry()
@@ -298,16 +300,20 @@ class BackendNode(Node):
             [(e.from_id, e.to_id) for e in self.backend.pose_graph().loops],
         )
 
-    def _publish_markers_if_dirty(self) -> None:
+    def _publish_markers_if_dirty(self, force: bool = False) -> None:
         if self._marker_pub is None or not self._markers_dirty:
+            return
+        start = time.monotonic()
+        if not force and start < self._markers_due:
             return
         self._markers_dirty = False
         self._marker_pub.publish(self.markers())
+        self._markers_due = start + BUILD_SHARE_INV * (time.monotonic() - start)
 
     def finish(self) -> None:
         if self._path_dirty:
             self.publish_path()
-        self._publish_markers_if_dirty()
+        self._publish_markers_if_dirty(force=True)
         self.status.publish()
 
 
