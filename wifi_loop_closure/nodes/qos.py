@@ -4,8 +4,11 @@ Why these choices:
 - Inputs (odometry, fingerprints): reliable by default, volatile. Every fingerprint is a
   possible keyframe and odometry gaps refuse interpolation, so losing messages changes the
   result; the depths absorb a callback that is busy verifying a candidate, or a node that
-  falls behind for a while on a busy machine: odometry at 200 Hz for 25 s (a 10x replay
-  under load overflowed 500 by a third), ~3.5 MB at most; latency grows, nothing is lost.
+  falls behind for a while on a busy machine: odometry at 200 Hz for 100 s (a 10x replay on
+  a 2-core machine at load 12 overflowed 5000, i.e. 25 s), ~15 MB at most and nothing
+  allocated until a backlog exists; fingerprints 1000, as many as the keyframer lets wait for
+  their odometry (keyframes.max_waiting_fingerprints). Latency grows, nothing is lost; what
+  a longer stall still overflows is counted from the publishers' sequence numbers.
   `ros.input_reliability: best_effort` matches best-effort (sensor-data) publishers too, at
   the price of possible loss.
 - Keyframes and loop closures: reliable + transient_local with a deep history, so a backend
@@ -23,8 +26,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-ODOM_DEPTH = 5000
-FINGERPRINT_DEPTH = 100
+ODOM_DEPTH = 20000
+FINGERPRINT_DEPTH = 1000
 HISTORY_DEPTH = 1000  # keyframes, loop closures: late joiners get this many
 
 
