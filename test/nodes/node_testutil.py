@@ -326,6 +326,14 @@ def start_replay(bag: Path, domain: int, rate: float, wait_s: float = 30.0) -> s
         topics.FINGERPRINT,
         "--wait-for-subscribers",
         str(scaled(wait_s)),
+        # both inputs matched (not only the first: under strace the fingerprints' subscriber
+        # came later and the replay started without it), then time for the nodes to discover
+        # the replay's writers in turn
+        "--wait-topics",
+        topics.ODOM,
+        topics.FINGERPRINT,
+        "--settle",
+        str(scaled(2)),
         "--drain-timeout",
         str(scaled(60)),
     )

@@ -144,8 +144,11 @@ def test_nodes_over_dds_match_the_offline_pipeline(sim_bag, tmp_path):
             assert replay.returncode == 0, err
             summary = json.loads(err.strip().splitlines()[-1])
             assert summary["published"] == {"/odom": n_odom, "/wifi/fingerprint": n_scans}
-            # the nodes acknowledged every message before the replay left (it could resend)
+            # the nodes acknowledged every message before the replay left (it could resend),
+            # and both inputs were subscribed before it began (what a subscriber not yet
+            # matched misses is not a gap it could count)
             assert summary["unacknowledged"] == [], err
+            assert "starting without subscribers" not in err, err
             # every message consumed before the end-of-run flush (nothing dropped)
             consumed = spin_while_progressing(
                 ex,

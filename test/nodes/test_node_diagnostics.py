@@ -127,9 +127,11 @@ def test_silent_inputs_are_warn_or_error_and_ok_again_when_back():
                     and w.level(LC_FP) == WARN
                     and w.level(BE_ODOM) == WARN
                     and w.status.get(topics.LOOP_STATUS, {}).get("level") == "ERROR"
+                    # the status topic has its own period: its WARN may come after /diagnostics'
+                    and w.condition(topics.BACKEND_STATUS, "input odometry") == "WARN"
                 ),
                 20,
-            ), (w.diag.keys(), proc.poll())
+            ), (w.diag.keys(), w.status.get(topics.BACKEND_STATUS), proc.poll())
             assert "no odometry received" in w.diag[LC_ODOM].message
             assert "no fingerprints received" in w.diag[LC_FP].message
             assert w.condition(topics.BACKEND_STATUS, "input odometry") == "WARN"
@@ -140,6 +142,7 @@ def test_silent_inputs_are_warn_or_error_and_ok_again_when_back():
                     and w.level(BE_ODOM) == OK
                     and w.level(LC_FP) == WARN
                     and w.status[topics.LOOP_STATUS]["level"] == "WARN"
+                    and w.condition(topics.LOOP_STATUS, "input odometry") == "OK"
                 ),
                 scaled(15),
                 fingerprints=False,

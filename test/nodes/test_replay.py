@@ -327,7 +327,17 @@ def test_subscriber_wait_without_a_list_settles_on_what_is_subscribed():
 def test_subscriber_wait_with_a_list_needs_each_listed_topic():
     w = SubscriberWait(["/odom", "/wifi/fingerprint"], settle_s=1.0)
     assert not w.done({"/odom", "/ground_truth"}, 100.0)
-    assert w.done({"/odom", "/wifi/fingerprint"}, 0.0)
+    # both there: still settle_s for the subscribers to discover the replay's writers
+    assert not w.done({"/odom", "/wifi/fingerprint"}, 101.0)
+    assert not w.done({"/odom", "/wifi/fingerprint"}, 101.9)
+    assert w.done({"/odom", "/wifi/fingerprint"}, 102.0)
+    assert not w.done({"/odom", "/wifi/fingerprint", "/x"}, 102.1)  # changed: settle again
+
+
+def test_subscriber_wait_with_no_settle_starts_at_the_match():
+    w = SubscriberWait(["/odom"], settle_s=0.0)
+    assert not w.done(set(), 0.0)
+    assert w.done({"/odom"}, 0.5)
 
 
 @pytest.fixture(scope="module")

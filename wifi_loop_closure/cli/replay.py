@@ -76,6 +76,15 @@ def register(subparsers) -> None:
         "--remap) that must have a subscriber before playing",
     )
     p.add_argument(
+        "--settle",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="with --wait-for-subscribers: once the subscribers are there, wait this much "
+        "longer before playing, so they have discovered the replay too (a subscriber "
+        "drops what a publisher it does not know yet sends; default 1)",
+    )
+    p.add_argument(
         "--drain-timeout",
         type=float,
         default=60.0,
@@ -117,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                 wait_for_subscribers_s=args.wait_for_subscribers,
                 wait_topics=args.wait_topics,
                 drain_timeout_s=args.drain_timeout,
+                settle_s=args.settle,
             )
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, lambda *_: player.stop.set())

@@ -84,12 +84,20 @@ def parse_remaps(remaps: Sequence[str]) -> dict[str, str]:
     return out
 
 
-# Without --wait-topics: start once the set of subscribed topics has not grown for this long.
+# Start once the set of subscribed topics has not changed for this long (--settle). Discovery
+# is two-way: a publisher sees a subscriber before that subscriber may know the publisher, and
+# a reliable, volatile subscriber drops what arrives from a writer it does not know yet (under
+# strace the first 1.4 s of a replay were lost that way, no gap counted). This side cannot see
+# the other's match, so it gives it this long.
 SETTLE_S = 1.0
 
 
 class SubscriberWait:
-    """When waiting for subscribers is over, from what was seen when (no ROS: testable alone)."""
+    """When waiting for subscribers is over, from what was seen when (no ROS: testable alone).
+
+    With `required` topics: each has a subscriber, and the set has been stable for settle_s.
+    Without: some topic has one, and the set has been stable for settle_s (a node's
+    subscriptions are discovered within milliseconds of each other)."""
 
     def __init__(self, required: Sequence[str] = (), settle_s: float = SETTLE_S):
         self.required = frozenset(required)
@@ -98,12 +106,10 @@ class SubscriberWait:
         self._since = 0.0
 
     def done(self, subscribed: set[str] | frozenset[str], now: float) -> bool:
-        if self.required:
-            return self.required <= subscribed
-        if not subscribed:
-            return False
         if frozenset(subscribed) != self._seen:
             self._seen, self._since = frozenset(subscribed), now
+        if not (self.required <= subscribed if self.required else subscribed):
+            return False
         return now - self._since >= self.settle_s
 
 
@@ -123,6 +129,7 @@ class BagPlayer:
         wait_for_subscribers_s: float = 0.0,
         wait_topics: Sequence[str] = (),
         drain_timeout_s: float = DRAIN_S,
+        settle_s: float = SETTLE_S,
     ):
         if not rate > 0.0:
             raise ReplayError(f"--rate must be > 0, got {rate}")
@@ -133,6 +140,9 @@ class BagPlayer:
         if drain_timeout_s < 0.0:
             raise ReplayError(f"--drain-timeout must be >= 0 s, got {drain_timeout_s}")
         self.drain_timeout_s = float(drain_timeout_s)
+        if settle_s < 0.0:
+            raise ReplayError(f"--settle must be >= 0 s, got {settle_s}")
+        self.settle_s = float(settle_s)
         self.node = node
         self.path = Path(bag)
         self.rate = float(rate)
@@ -210,7 +220,7 @@ class BagPlayer:
                 f"--wait-topics not replayed: {', '.join(unknown)} "
                 f"(replaying: {', '.join(sorted(by_topic))})"
             )
-        waiter = SubscriberWait(self.wait_topics, SETTLE_S)
+        waiter = SubscriberWait(self.wait_topics, self.settle_s)
         deadline = time.monotonic() + self.wait_for_subscribers_s
         while not self.stop.is_set():
             now = time.monotonic()
