@@ -26,7 +26,6 @@ import json
 import math
 import os
 import pickle
-import signal
 import subprocess
 import sys
 import tempfile
@@ -158,17 +157,6 @@ def _workload(sim_duration_s: float, n: int) -> dict:
     return {"poses": poses, "fingerprints": fps}
 
 
-def _stop(proc: subprocess.Popen, timeout: float = 20.0) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return None
-
-
 def _analyse(steps: list[dict], recv: list[tuple[float, float]]) -> list[dict]:
     stamps = np.array([s for s, _ in recv]) if recv else np.zeros(0)
     lat = np.array([r - s for s, r in recv]) if recv else np.zeros(0)
@@ -294,7 +282,7 @@ def run(
             rclpy.shutdown(context=ctx)
             if pub is not None and pub.poll() is None:
                 pub.kill()
-            code = _stop(node)
+            code = wl.stop_process(node, 20)
             node_log.seek(0)
             log_tail = node_log.read()[-3000:]
             node_log.close()

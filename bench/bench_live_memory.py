@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -42,17 +41,6 @@ def _rss_mb(pid: int) -> float | None:
     except OSError:
         return None
     return None
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 60.0) -> int | None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return None
 
 
 def _growth(samples: list[dict], node: str, lo: float, hi: float) -> float | None:
@@ -175,7 +163,7 @@ def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
             rclpy.shutdown(context=ctx)
             if replay is not None and replay.poll() is None:
                 replay.kill()
-            codes = {n: _stop(p) for n, p in procs.items()}
+            codes = {n: wl.stop_process(p, 60) for n, p in procs.items()}
             for f in logs.values():
                 f.close()
     replayed = json.loads(err.strip().splitlines()[-1]) if err.strip() else {}

@@ -23,7 +23,9 @@ import os
 import pickle
 import platform
 import resource
+import signal
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -251,6 +253,19 @@ def rss_mb() -> float:
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def stop_process(proc: subprocess.Popen, timeout: float) -> int | None:
+    """SIGINT (a node flushes and exits 0), wait at most `timeout` s, kill if it hangs; its exit
+    code, None when it had to be killed."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
 
 
 def machine() -> dict:
