@@ -68,6 +68,20 @@ ROW_KEYS = (
     "wall_time_s",
     "error",
 )
+# per case, where the travel went before relocalising (eval/relocalisation.placement_trace)
+TRACE_KEYS = (
+    "lead_m",
+    "inliers_m",
+    "latest_m",
+    "travel_m",
+    "similarity_m",
+    "spread_m",
+    "residual_m",
+    "ambiguity_m",
+    "all_m",
+    "accepted_m",
+    "false_all_m",
+)
 
 
 @dataclass(frozen=True)
@@ -309,7 +323,7 @@ def run_task(task: Task) -> list[dict]:
     """Rows of one map's cases; failures become rows with `error` set."""
     from wifi_loop_closure import pipeline, results
     from wifi_loop_closure.core.map_store import load_map, save_map
-    from wifi_loop_closure.eval.relocalisation import evaluate_session
+    from wifi_loop_closure.eval.relocalisation import evaluate_session, placement_trace
 
     cfg = default_config()
     rows = []
@@ -331,10 +345,12 @@ def run_task(task: Task) -> list[dict]:
         try:
             result = pipeline.run(open_loader(src), cfg, progress=False, prior_map=wmap)
             row["keyframes"] = len(result.keyframes)
-            ev = evaluate_session(result, results.ground_truth_at_keyframes(result))
+            gt_kf = results.ground_truth_at_keyframes(result)
+            ev = evaluate_session(result, gt_kf)
             for k in ROW_KEYS:
                 if k in ev.summary:
                     row[k] = ev.summary[k]
+            row["trace"] = placement_trace(result, gt_kf)
         except Exception as exc:  # noqa: BLE001
             row["error"] = f"{type(exc).__name__}: {exc}"
             traceback.print_exc()
@@ -423,6 +439,32 @@ def table_rows(rows):
     ]
 
 
+TRACE_HEADER = [
+    "dataset",
+    "case",
+    "true leads",
+    "inliers",
+    "latest",
+    "travel",
+    "similarity",
+    "spread",
+    "residual",
+    "ambiguity",
+    "all",
+    "accepted",
+    "wrong passes all",
+]
+
+
+def trace_rows(rows):
+    """Per case, the travel (m) at which the true placement first led, first passed each
+    test, passed all, and was accepted; and when a wrong one first passed all."""
+    return [
+        [r["dataset"], r["case"], *(_f((r.get("trace") or {}).get(k), 1) for k in TRACE_KEYS)]
+        for r in rows
+    ]
+
+
 def agg_rows(aggs: dict):
     return [
         [
@@ -503,6 +545,9 @@ def main(argv: list[str] | None = None) -> int:
         if any(r["dataset"] == d for r in rows)
     }
     wl.print_table("relocalisation against a saved map", HEADER, table_rows(rows))
+    wl.print_table(
+        "where the travel went (m, with the true placement leading)", TRACE_HEADER, trace_rows(rows)
+    )
     wl.print_table("per dataset", AGG_HEADER, agg_rows(aggs))
     report = {
         "smoke": args.smoke,
@@ -519,7 +564,10 @@ def main(argv: list[str] | None = None) -> int:
         + md_table(AGG_HEADER, agg_rows(aggs))
         + "\n\n## Per case\n\n"
         + md_table(HEADER, table_rows(rows))
-        + "\n"
+        + "\n\n## Where the travel went\n\nTravel (m) at which the true placement first"
+        " led, first passed each acceptance test while leading, passed all of them, and was"
+        " accepted (after confirm_travel_m of agreement); and the first travel at which a wrong"
+        " placement passed every test.\n\n" + md_table(TRACE_HEADER, trace_rows(rows)) + "\n"
     )
     print(f"wrote {args.out}/relocalisation.json and relocalisation.md")
     return 0

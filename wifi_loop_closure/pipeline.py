@@ -23,6 +23,7 @@ from wifi_loop_closure.core.keyframer import Keyframer
 from wifi_loop_closure.core.map_builder import build_map
 from wifi_loop_closure.core.map_store import WifiMap
 from wifi_loop_closure.core.pose_graph import PoseGraph
+from wifi_loop_closure.core.relocaliser import TraceStep
 from wifi_loop_closure.core.types import Keyframe, LoopClosure
 from wifi_loop_closure.dataloaders.base import DataLoader
 from wifi_loop_closure.params import Config
@@ -53,6 +54,8 @@ class PipelineResult:
     relocalisations: list[Relocalisation] = field(default_factory=list)
     inter_session: list[bool] = field(default_factory=list)  # per closure
     backend: PoseGraphBackend | None = field(default=None, repr=False)
+    # what each keyframe of the (last) session did to its placement in the prior map
+    relocalisation_trace: list[TraceStep] = field(default_factory=list, repr=False)
 
     def merged_map(self, ground_truth: np.ndarray | None = None) -> WifiMap:
         """The prior map (if any) and this run in one map (`ground_truth`: (N, 3) at this
@@ -186,4 +189,5 @@ def run(
         relocalisations=list(backend.relocalisations),
         inter_session=[detector.is_inter_session(c) for c in closures],
         backend=backend,
+        relocalisation_trace=list(detector.relocaliser.trace) if detector.relocaliser else [],
     )

@@ -106,3 +106,22 @@ def test_new_session_forgets_the_track():
     assert run_session(reloc, route[:, :2], route[:20]) is not None
     reloc.start_session()
     assert run_session(reloc, route[:, :2], route[:5]) is None
+
+
+def test_the_trace_records_every_keyframe_and_the_tests_of_its_best_fit():
+    route = l_route()
+    reloc = make(route)
+    got = run_session(reloc, route[:, :2], route)
+    assert got is not None
+    m, _, kf = got
+    assert [s.keyframe_id for s in reloc.trace] == list(range(1000, 1000 + m + 1))
+    last = reloc.trace[-1]
+    assert last.accepted and all(last.tests.values())
+    assert last.chain_m >= Config().section("relocalisation").confirm_travel_m
+    assert not any(s.accepted for s in reloc.trace[:-1])
+    # no fit is tried before the track with candidates spans min_travel_m
+    early = [s for s in reloc.trace if s.best is not None][0]
+    assert early.travel_m >= Config().section("relocalisation").min_travel_m
+    assert early.tests and not early.accepted
+    reloc.start_session()
+    assert reloc.trace == []

@@ -36,6 +36,7 @@ placed to that keyframe, so the backend relocalises on it like on any inter-sess
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -57,6 +58,16 @@ _RIVALS_REFITTED = 3
 _RIVAL_YAW = math.radians(45.0)
 # refits of the best hypothesis (associate nearest candidates, fit again)
 _REFITS = 3
+# the counter of each acceptance test that fails
+_FAILURE_COUNTER = {
+    "inliers": "relocalisation_too_few_inliers",
+    "latest": "relocalisation_latest_unmatched",
+    "travel": "relocalisation_too_short",
+    "similarity": "relocalisation_weak_matches",
+    "spread": "relocalisation_degenerate",
+    "residual": "relocalisation_residual",
+    "ambiguity": "relocalisation_ambiguous",
+}
 
 
 @dataclass(frozen=True)
@@ -75,6 +86,21 @@ class Placement:
     def apply(self, pose: Pose2) -> Pose2:
         x, y = self.fit.apply(np.array([[pose.x, pose.y]]))[0]
         return Pose2(float(x), float(y), math.remainder(pose.yaw + self.fit.angle, math.tau))
+
+
+@dataclass(frozen=True)
+class TraceStep:
+    """What one keyframe of a session not yet placed did to its placement (for measuring
+    where the travel goes: bench/relocalisation.py)."""
+
+    keyframe_id: int
+    travel_m: float
+    best: tuple[float, float, float] | None  # refitted best fit: angle, tx, ty (map <- odom)
+    tests: dict[str, bool]  # each acceptance test of that fit
+    support: float = 0.0
+    rival_support: float = 0.0
+    chain_m: float = 0.0  # travel over which the accepted placements have agreed so far
+    accepted: bool = False
 
 
 class Relocaliser:
@@ -105,6 +131,9 @@ class Relocaliser:
         self._agreeing: list[Placement] = []  # accepted placements of the latest keyframes
         self._chain_start = 0.0  # travel where the agreeing placements began
         self._kept = (np.zeros(0), np.zeros((0, 2)))  # best hypotheses of the last keyframe
+        # per keyframe of the session so far (as long as the track lists above)
+        self.trace: list[TraceStep] = []
+        self._step: TraceStep | None = None  # the latest keyframe's, set by _place
 
     def _count(self, reason: str) -> None:
         self.counters[reason] = self.counters.get(reason, 0) + 1
@@ -122,9 +151,21 @@ class Relocaliser:
         self._travel.append(kf.travelled_distance_m)
         self._cand_ids.append(np.asarray(ids, dtype=np.int64))
         self._cand_sims.append(np.asarray(sims, dtype=float))
-        if not len(ids):
-            return None  # nothing new to place the session with: the evidence is unchanged
-        placement = self._place()
+        self._step = None
+        placement = self._place() if len(ids) else None
+        out = self._confirm(kf, placement) if len(ids) else None
+        step = self._step or TraceStep(kf.id, kf.travelled_distance_m, None, {})
+        self.trace.append(
+            dataclasses.replace(
+                step,
+                chain_m=kf.travelled_distance_m - self._chain_start if self._agreeing else 0.0,
+                accepted=out is not None,
+            )
+        )
+        return out
+
+    def _confirm(self, kf: Keyframe, placement: Placement | None) -> Placement | None:
+        """The placement once the accepted placements have agreed over confirm_travel_m."""
         if placement is None:
             self._agreeing = []
             return None
@@ -201,34 +242,40 @@ class Relocaliser:
         )
         rival_support = self._rival_support(fit, angles, trans, support, xy, cand, csim, weight)
         used = np.flatnonzero(inl)
-        # fractions of path, not of keyframes: a robot standing still adds no evidence
-        if len(used) < p.min_inliers or path[used].sum() < p.min_inlier_fraction * path.sum():
-            self._count("relocalisation_too_few_inliers")
+        w_sum = float(w.sum())
+        src = xy[used]
+        spread = 0.0
+        if len(used) and w_sum > 0:
+            wn = w / w_sum
+            spread = math.sqrt(float(wn @ ((src - wn @ src) ** 2).sum(axis=1)))
+        # every test, in the order failures are counted; the trace (bench/relocalisation.py)
+        # records them all, so one can see which test holds a true placement back
+        tests = {
+            # fractions of path, not of keyframes: a robot standing still adds no evidence
+            "inliers": len(used) >= p.min_inliers
+            and path[used].sum() >= p.min_inlier_fraction * path.sum(),
+            # the newest fingerprint must confirm the placement, not merely not contradict it
+            "latest": bool(inl[-1]),
+            "travel": float(path[used].sum()) >= p.min_travel_m,
+            # as in verification: a real revisit matches well, a look-alike only just
+            "similarity": len(w) > 0 and float(w.mean()) >= self.verifier.min_mean_match_sim,
+            "spread": spread >= self.verifier.min_spread,
+            "residual": len(used) > 0 and float(fit.residuals.mean()) < p.max_mean_residual_m,
+            "ambiguity": rival_support * p.min_ambiguity_ratio <= best_support,
+        }
+        self._step = TraceStep(
+            self._ids[-1],
+            self._travel[-1],
+            (float(fit.angle), float(fit.translation[0]), float(fit.translation[1])),
+            tests,
+            best_support,
+            rival_support,
+        )
+        failed = next((name for name, ok in tests.items() if not ok), None)
+        if failed is not None:
+            self._count(_FAILURE_COUNTER[failed])
             return None
         ids = np.asarray(with_cand)[used]
-        if not inl[-1]:
-            # the newest fingerprint must confirm the placement, not merely not contradict it
-            self._count("relocalisation_latest_unmatched")
-            return None
-        if float(path[used].sum()) < p.min_travel_m:
-            self._count("relocalisation_too_short")
-            return None
-        if float(w.mean()) < self.verifier.min_mean_match_sim:
-            # as in verification: a real revisit matches well, a look-alike only just
-            self._count("relocalisation_weak_matches")
-            return None
-        src = xy[used]
-        wn = w / w.sum()
-        spread = math.sqrt(float(wn @ ((src - wn @ src) ** 2).sum(axis=1)))
-        if spread < self.verifier.min_spread:
-            self._count("relocalisation_degenerate")
-            return None
-        if not float(fit.residuals.mean()) < p.max_mean_residual_m:
-            self._count("relocalisation_residual")
-            return None
-        if rival_support * p.min_ambiguity_ratio > best_support:
-            self._count("relocalisation_ambiguous")
-            return None
         session_ids = np.asarray([self._ids[n] for n in ids])
         return Placement(fit, session_ids, src, dst, w, best_support, rival_support, len(with_cand))
 

@@ -146,6 +146,60 @@ def evaluate_session(result: PipelineResult, gt_kf: np.ndarray) -> SessionEvalua
     return SessionEvaluation(out, errors, true, fit)
 
 
+# the acceptance tests of core/relocaliser.py, in its order
+TRACE_TESTS = ("inliers", "latest", "travel", "similarity", "spread", "residual", "ambiguity")
+
+
+def placement_trace(result: PipelineResult, gt_kf: np.ndarray) -> dict[str, float | None]:
+    """Where a session's travel went before it was placed (from result.relocalisation_trace):
+    the travel (m) at which the relocaliser's best fit first put the latest keyframe within
+    evaluation.max_position_error_m of the truth (`lead_m`), at which such a true best fit
+    first passed each acceptance test (`<test>_m`) and all of them (`all_m`), and at which
+    the session was placed (`accepted_m`); `false_all_m` is the first travel at which a
+    wrong best fit passed every test (the margin of the safety). Travel counts from the
+    session's first keyframe, as relocalisation_travel_m does. None: never."""
+    out: dict[str, float | None] = dict.fromkeys(
+        ["lead_m", *(f"{t}_m" for t in TRACE_TESTS), "all_m", "accepted_m", "false_all_m"]
+    )
+    fit = map_to_ground_truth(result)
+    trace = result.relocalisation_trace
+    if fit is None or not trace or not result.keyframes:
+        return out
+    first_id = result.keyframes[0].id
+    gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
+    limit, _ = _limits(result.config)
+
+    start = result.keyframes[0].travelled_distance_m  # travel counts from there (summary)
+
+    def first(key: str, travel: float) -> None:
+        if out[key] is None:
+            out[key] = travel - start
+
+    for step in trace:
+        if step.accepted:
+            first("accepted_m", step.travel_m)
+        n = step.keyframe_id - first_id
+        if step.best is None or not 0 <= n < len(gt_kf) or not np.isfinite(gt_kf[n]).all():
+            continue
+        kf = result.keyframes[n].pose
+        angle, tx, ty = step.best
+        c, s = math.cos(angle), math.sin(angle)
+        at = fit.apply(np.array([[c * kf.x - s * kf.y + tx, s * kf.x + c * kf.y + ty]]))[0]
+        true = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1]) <= limit
+        passed = all(step.tests.values()) and bool(step.tests)
+        if not true:
+            if passed:
+                first("false_all_m", step.travel_m)
+            continue
+        first("lead_m", step.travel_m)
+        for t in TRACE_TESTS:
+            if step.tests.get(t):
+                first(f"{t}_m", step.travel_m)
+        if passed:
+            first("all_m", step.travel_m)
+    return out
+
+
 def write_inter_session_csv(path: Path, result: PipelineResult, ev: SessionEvaluation) -> None:
     """inter_session_closures.csv: the closures from this session to the map's keyframes."""
     rows = [
