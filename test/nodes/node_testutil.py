@@ -9,6 +9,7 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -121,6 +122,18 @@ def spin_for(executor: SingleThreadedExecutor, seconds: float) -> None:
         executor.spin_once(timeout_sec=0.02)
 
 
+def dies_with_test(cmd: list[str]) -> list[str]:
+    """`cmd` under `setpriv --pdeathsig TERM` where util-linux has it: if pytest itself is
+    killed (CI's timeout, a Ctrl-C in the wrong place), its nodes get SIGTERM instead of living
+    on as orphans on a domain whose lock is already released, where a later test would meet
+    them. setpriv execs the command, so the pid (and every signal a test sends) is the node's.
+    The signal is armed once setpriv runs, a few milliseconds after the start."""
+    setpriv = shutil.which("setpriv")
+    if setpriv is None or not sys.platform.startswith("linux"):
+        return cmd
+    return [setpriv, "--pdeathsig", "TERM", "--", *cmd]
+
+
 def stop(proc: subprocess.Popen, timeout_s: float = 20.0) -> str | None:
     """SIGINT (a node then flushes and exits 0), wait at most scaled(timeout_s), kill if it
     hangs; its output, if piped."""
@@ -154,7 +167,7 @@ def start_node(
         cmd += ["-p", f"{name}:={text}"]
     full_env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", **(env or {}))
     return subprocess.Popen(
-        cmd,
+        dies_with_test(cmd),
         env=full_env,
         stdout=log if log is not None else subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -304,7 +317,7 @@ def log_tails(logs: Mapping[str, IO[str]], n: int = 40) -> dict[str, list[str]]:
 def start_wifi_lc(domain: int, *args: str) -> subprocess.Popen:
     """`wifi-lc ARGS` in the background on `domain`, stdout and stderr piped (text)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "wifi_loop_closure.cli.main", *args],
+        dies_with_test([sys.executable, "-m", "wifi_loop_closure.cli.main", *args]),
         env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

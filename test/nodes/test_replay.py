@@ -20,7 +20,14 @@ pytest.importorskip("wifi_loop_closure_msgs.msg")
 
 import rclpy
 from nav_msgs.msg import Odometry
-from node_testutil import domain_id, ros_context, spin_for, spin_until, start_wifi_lc
+from node_testutil import (
+    dies_with_test,
+    domain_id,
+    ros_context,
+    spin_for,
+    spin_until,
+    start_wifi_lc,
+)
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -480,7 +487,7 @@ def test_a_subscriber_that_stops_acknowledging_is_named_and_exits_3(bag):
     acknowledge; the replay must not report a clean delivery it cannot vouch for."""
     dom = domain_id(38)
     listener = subprocess.Popen(
-        [sys.executable, "-c", FROZEN_LISTENER],
+        dies_with_test([sys.executable, "-c", FROZEN_LISTENER]),
         env=dict(os.environ, ROS_DOMAIN_ID=str(dom)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
