@@ -4,10 +4,13 @@ ATE without the closure (leave-one-out re-solve). wifi_loop_closure/eval/closure
 says how each figure is made.
 
     python bench/closure_diagnosis.py --datasets ipin,ms_ilc [--sessions t26] [--all]
+    python bench/closure_diagnosis.py --funnel --datasets ms_ilc,ipin,sim [--jobs 2]
 
 Sessions as in bench/real_data.py, default parameters; by default only the sessions the
 closures made worse are listed (`--all`: every session with a closure). Writes
-OUT/closure_diagnosis.json and .md.
+OUT/closure_diagnosis.json and .md. `--funnel`: instead, where each dataset's ground-truth
+revisits are lost (wifi_loop_closure/eval/closure_funnel.py), one row per session and the
+dataset totals; writes OUT/closure_funnel.json and .md.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ import json
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -57,6 +62,80 @@ def diagnose_session(s: rd.Session) -> dict:
     return row
 
 
+def funnel_session(s: rd.Session) -> dict:
+    from wifi_loop_closure import pipeline, results
+    from wifi_loop_closure.core.similarity import SimilarityModel
+    from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel
+
+    cfg = rd.default_config()
+    trace = DetectorTrace()
+    result = pipeline.run(rd.open_loader(s), cfg, progress=False, observe=trace.attach)
+    trace.finish()
+    gt_kf = results.ground_truth_at_keyframes(result)
+    _, ev = results.evaluate(result, gt_kf)
+    row: dict = {"dataset": s.dataset, "session": s.label, "stages": {}}
+    if ev is None:
+        return row
+    model = SimilarityModel(cfg.section("similarity"))
+    fps = [k.fingerprint for k in result.keyframes]
+    counts = funnel(
+        trace,
+        lambda i, j: float(model.pair(fps[i], fps[j])),
+        gt_kf,
+        np.array([k.travelled_distance_m for k in result.keyframes]),
+        result.closures,
+        ev.is_true,
+        cfg["verification.window_size"],
+        cfg["evaluation.revisit_radius_m"],
+        cfg["detection.min_accumulated_distance_m"],
+        cfg["evaluation.max_position_error_m"],
+        cfg["evaluation.max_yaw_error_deg"],
+        cfg["verification.nms_radius_keyframes"],
+    )
+    row["stages"] = dict(counts)
+    return row
+
+
+def funnel_markdown(rows: list[dict]) -> str:
+    from wifi_loop_closure.eval.closure_funnel import STAGES
+
+    used = [st for st in STAGES if any(r["stages"].get(st) for r in rows)]
+    short = [st.removeprefix("rejected_") for st in used]
+    head = "| session | revisits | " + " | ".join(short) + " |\n"
+    head += "|---|---|" + "---|" * len(used) + "\n"
+    lines = []
+    totals: dict[str, dict[str, int]] = {}
+    for r in rows:
+        t = totals.setdefault(r["dataset"], {})
+        for k, v in r["stages"].items():
+            t[k] = t.get(k, 0) + v
+    for name, st in [(f"{r['dataset']}:{r['session']}", r["stages"]) for r in rows] + [
+        (f"**{d} (all)**", t) for d, t in totals.items()
+    ]:
+        n = sum(st.values())
+        if not n:
+            continue
+        cells = [f"{st.get(k, 0)} ({100 * st.get(k, 0) / n:.0f} %)" for k in used]
+        lines.append(f"| {name} | {n} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
+def run_funnel(args: argparse.Namespace, sessions: list[rd.Session]) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
+    started = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        rows = list(pool.map(funnel_session, sessions))
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = {"command": " ".join(sys.argv), "sessions": rows}
+    report["wall_time_s"] = time.perf_counter() - started
+    (args.out / "closure_funnel.json").write_text(json.dumps(report, indent=1) + "\n")
+    md = funnel_markdown(rows)
+    (args.out / "closure_funnel.md").write_text(md)
+    print(md)
+    return 0
+
+
 def markdown(sessions: list[dict]) -> str:
     head = (
         "| session | closure | true | pos err (m) | yaw err (°) | σxy (m) | σyaw (°) | NEES xy "
@@ -83,12 +162,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--datasets", default="ipin,ms_ilc")
     ap.add_argument("--sessions", default="")
     ap.add_argument("--all", action="store_true", help="every session with a closure")
+    ap.add_argument("--funnel", action="store_true", help="where the revisits are lost")
+    ap.add_argument("--jobs", type=int, default=2, help="sessions in parallel (--funnel)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/closure_diagnosis"))
     ap.add_argument("--data", type=Path, default=Path("../shared/datasets"))
     args = ap.parse_args(argv)
     sessions = rd.plan(args.datasets.split(","), args.data)
     if args.sessions:
         sessions = rd.select(sessions, args.sessions.split(","))
+    if args.funnel:
+        return run_funnel(args, sessions)
     started = time.perf_counter()
     out = []
     for s in sessions:

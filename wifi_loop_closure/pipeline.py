@@ -7,6 +7,7 @@ the backend node chain them over DDS, so offline results equal live ones on the 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,14 +97,18 @@ def run(
     *,
     progress: bool = True,
     prior_map: WifiMap | None = None,
+    observe: Callable[[LoopClosureDetector], None] | None = None,
 ) -> PipelineResult:
     """Feed every event of `loader` through the core; returns all it produced.
 
     With `prior_map` (core/map_store.load_map) the run is a new session against that map:
     it searches the map's keyframes from its first keyframe on, relocalises on the first
-    closure to them, and comes out in the map frame."""
+    closure to them, and comes out in the map frame. `observe(detector)` is called before
+    anything is fed (measurement tools trace the detector, eval/closure_funnel.py)."""
     cfg = cfg or Config()
     detector = LoopClosureDetector(cfg)
+    if observe is not None:
+        observe(detector)
     if prior_map is None:
         keyframer = Keyframer.from_config(cfg)
         backend = PoseGraphBackend(cfg.section("backend"))
