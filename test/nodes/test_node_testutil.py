@@ -14,17 +14,13 @@ from node_testutil import dies_with_test
 from timing import scaled
 
 # the parent prints its child's pid, then waits; the child would sleep far longer than the test
+CHILD = "import time; print('ready', flush=True); time.sleep(600)"
 PARENT = """
 import subprocess, sys, time
 child = subprocess.Popen(sys.argv[1:])
 print(child.pid, flush=True)
 time.sleep(600)
 """
-
-
-def _cmdline(pid: int) -> bytes:
-    with open(f"/proc/{pid}/cmdline", "rb") as f:
-        return f.read()
 
 
 def _alive(pid: int) -> bool:
@@ -44,16 +40,16 @@ def _alive(pid: int) -> bool:
 )
 def test_a_started_process_dies_when_the_test_process_is_killed():
     """A pytest killed from outside must not leave its nodes running on their domain."""
-    child_cmd = dies_with_test([sys.executable, "-c", "import time; time.sleep(600)"])
+    child_cmd = dies_with_test([sys.executable, "-c", CHILD])
     parent = subprocess.Popen(
         [sys.executable, "-c", PARENT, *child_cmd], stdout=subprocess.PIPE, text=True
     )
     assert parent.stdout is not None
-    child = int(parent.stdout.readline())
-    # setpriv arms the signal just before it execs: kill the parent only after that
-    deadline = time.monotonic() + scaled(10)
-    while b"setpriv" in _cmdline(child) and time.monotonic() < deadline:
-        time.sleep(0.01)
+    # the pid (from the parent) and "ready" (from the child, so setpriv has armed the signal
+    # and exec'd), in either order
+    lines = {parent.stdout.readline().strip() for _ in range(2)}
+    assert "ready" in lines, lines
+    child = int(next(x for x in lines if x != "ready"))
     assert _alive(child)
     parent.send_signal(signal.SIGKILL)
     parent.wait()
