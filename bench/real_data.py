@@ -312,6 +312,7 @@ THRESHOLD_KEYS = (
     "min_similarity",
     "min_mean_match_similarity",
     "odometry_noise_scale",
+    "window_keyframes",
 )
 
 

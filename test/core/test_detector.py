@@ -149,3 +149,27 @@ def test_keyframe_out_of_sequence_raises():
     kfr, det, _, _ = detect(events)
     with pytest.raises(ValueError):
         LoopClosureDetector().add_keyframe(det.keyframes[3])
+
+
+def test_window_length_in_metres_widens_windows_of_close_keyframes():
+    events, gt = run(total_m=320.0)  # keyframes 2 m apart: 20 of them span 40 m
+    _, det, online, final = detect(events, Config({"verification.window_length_m": 60.0}))
+    spacing = det.thresholds.keyframe_spacing_m
+    assert 1.9 < spacing < 2.1
+    w = det.verifier.window_size
+    assert w == round(60.0 / spacing)  # about 30
+    assert det.threshold_report()["window_keyframes"] == w
+    closures = online + final
+    assert closures
+    for c in closures:
+        rel_gt = gt_relative(gt, det, c)
+        assert np.hypot(c.dx - rel_gt[0], c.dy - rel_gt[1]) < 1.0
+    for c in online:  # the wider window's keyframes after `to` were waited for
+        assert c.detected_stamp >= det.keyframes[c.to_id + w - 1 - w // 2].stamp
+    # never narrower than window_size, never wider than twice it
+    _, det, _, _ = detect(events, Config({"verification.window_length_m": 10.0}))
+    assert det.verifier.window_size == 20
+    _, det, _, _ = detect(events, Config({"verification.window_length_m": 1000.0}))
+    assert det.verifier.window_size == 40
+    _, det, _, _ = detect(events)
+    assert det.verifier.window_size == 20

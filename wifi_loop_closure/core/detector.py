@@ -205,6 +205,8 @@ class LoopClosureDetector:
         self.gate = ClosureGate(
             cfg.section("backend"), cfg["verification.odometry_gate_probability"]
         )
+        self._window_length_m = cfg["verification.window_length_m"]
+        self._window_chosen = self._window_length_m <= 0
 
     # --- sessions -------------------------------------------------------------------------
     def start_session(self) -> list[LoopClosure]:
@@ -370,6 +372,8 @@ class LoopClosureDetector:
         self._last_stamp = kf.stamp
         out += self._relocalise(kf, ids, sims)
         if len(cand):
+            if not self._window_chosen:
+                self._choose_window()
             self._count("keyframes_with_candidates")
             self._count("candidates", len(cand))
             self._pending[kf.id] = (cand.ids, cand.similarities)
@@ -402,6 +406,19 @@ class LoopClosureDetector:
             far_sims = vals[vals > 0]
         self.thresholds.observe(kf.num_access_points, step, near, far_sims, far_n)
 
+    def _choose_window(self) -> None:
+        """Windows of window_length_m of travel where keyframes are close together: the
+        rigid fit's rotation is fixed by the track's extent in metres, not by its keyframe
+        count (20 keyframes 1 m apart leave the yaw of a straight stretch uncertain). Chosen
+        once, before anything is verified, so that every closure of a run uses one window."""
+        self._window_chosen = True
+        base = self.cfg["verification.window_size"]
+        spacing = self.thresholds.keyframe_spacing_m
+        if spacing <= 0:
+            return
+        w = min(max(round(self._window_length_m / spacing), base), 2 * base)
+        self.verifier.window_size = w
+
     def _remember_xy(self, kf: Keyframe) -> None:
         """Odometry position by id: far pairs here, verification windows (no per-candidate
         gathering from the keyframes)."""
@@ -415,6 +432,7 @@ class LoopClosureDetector:
         (core/closure_gate.py)."""
         out = self.thresholds.report()
         out["odometry_noise_scale"] = round(self.gate.consistency.scale, 4)
+        out["window_keyframes"] = self.verifier.window_size
         out["closures_held"] = self.gate.waiting
         return out
 

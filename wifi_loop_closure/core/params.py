@@ -382,6 +382,15 @@ class VerificationParams(Section):
         3,
         1000,
     )
+    window_length_m: float = param(
+        0.0,
+        "If > 0, the window holds at least this much travel where keyframes are closely "
+        "spaced: w = window_length_m / median keyframe spacing (rounded), between window_size "
+        "and 2 x window_size, chosen from the run's spacing when its first candidate is "
+        "found and kept (0: always window_size keyframes).",
+        0.0,
+        10000.0,
+    )
     k_nearest: int = param(
         2,
         "Each node of window i corresponds to the similarity-weighted mean of its k most "

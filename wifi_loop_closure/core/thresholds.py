@@ -108,6 +108,11 @@ class AdaptiveThresholds:
             self._update()
 
     @property
+    def keyframe_spacing_m(self) -> float:
+        """Median odometry step between consecutive keyframes of a session so far (m)."""
+        return float(np.median(self._steps)) if self._steps else 0.0
+
+    @property
     def s_near(self) -> float:
         return _quantile(self._near, self._near_n, 0.5)
 
@@ -144,7 +149,7 @@ class AdaptiveThresholds:
             "near_pairs": self._near_n,
             "far_pairs": self._far_n,
             "aps_per_scan_median": float(np.median(self._aps)) if self._aps else 0.0,
-            "keyframe_spacing_m": round(float(np.median(self._steps)), 3) if self._steps else 0.0,
+            "keyframe_spacing_m": round(self.keyframe_spacing_m, 3),
             "fixed_min_similarity": self.fixed_similarity,
             "fixed_min_mean_match_similarity": self.fixed_match,
         }
