@@ -77,7 +77,9 @@ def measure(n: int, stream: wl.LapStream, cfg: Config, repeats: int = 3) -> dict
         size_mb = os.path.getsize(path) / 1e6
     assert len(loaded) == n
     det = LoopClosureDetector(cfg)
-    det.load_map(loaded)
+    t = time.perf_counter()
+    det.load_map(loaded)  # indexing, and the map's own similarity levels (map_contrast.py)
+    index_s = time.perf_counter() - t
     # another session's fingerprints: a lap the map does not contain
     lap = n // stream.scans_per_lap + 1
     queries = stream.fingerprints(lap)[:200]
@@ -94,6 +96,7 @@ def measure(n: int, stream: wl.LapStream, cfg: Config, repeats: int = 3) -> dict
         "file_mb": size_mb,
         "save_s": float(np.median(saves)),
         "load_s": float(np.median(loads)),
+        "index_s": index_s,
         "search_ms": search["median_ms"],
         "search_p95_ms": search["p95_ms"],
     }
@@ -112,7 +115,16 @@ def main(argv: list[str] | None = None) -> int:
     rows = [measure(n, stream, cfg) for n in sizes]
     wl.print_table(
         "maps: save / load / relocalisation search",
-        ["keyframes", "readings", "file MB", "save s", "load s", "search ms (median)", "p95"],
+        [
+            "keyframes",
+            "readings",
+            "file MB",
+            "save s",
+            "load s",
+            "index s",
+            "search ms (median)",
+            "p95",
+        ],
         [
             [
                 r["keyframes"],
@@ -120,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
                 wl.fmt(r["file_mb"], 1),
                 wl.fmt(r["save_s"], 3),
                 wl.fmt(r["load_s"], 3),
+                wl.fmt(r["index_s"], 3),
                 wl.fmt(r["search_ms"], 3),
                 wl.fmt(r["search_p95_ms"], 3),
             ]

@@ -305,10 +305,10 @@ def plan(datasets: list[str], root: Path, seed: int = 0, smoke: bool = False) ->
 
 
 # ------------------------------------------------------------------ one task
-def default_config():
+def default_config(overrides: list[str] | None = None):
     from wifi_loop_closure.cli.config_args import config_from_args
 
-    return config_from_args(argparse.Namespace(params=None, set=[]))
+    return config_from_args(argparse.Namespace(params=None, set=list(overrides or [])))
 
 
 def error_rows(task: Task, error: str) -> list[dict]:
@@ -319,13 +319,18 @@ def error_rows(task: Task, error: str) -> list[dict]:
     ]
 
 
-def run_task(task: Task) -> list[dict]:
-    """Rows of one map's cases; failures become rows with `error` set."""
+def run_task(task: Task, overrides: list[str] | None = None, traces: bool = False) -> list[dict]:
+    """Rows of one map's cases; failures become rows with `error` set. `traces`: each row
+    also gets the relocaliser's trace, step by step, with each best fit's error."""
     from wifi_loop_closure import pipeline, results
     from wifi_loop_closure.core.map_store import load_map, save_map
-    from wifi_loop_closure.eval.relocalisation import evaluate_session, placement_trace
+    from wifi_loop_closure.eval.relocalisation import (
+        evaluate_session,
+        placement_trace,
+        trace_errors,
+    )
 
-    cfg = default_config()
+    cfg = default_config(overrides)
     rows = []
     try:
         started = time.perf_counter()
@@ -351,6 +356,26 @@ def run_task(task: Task) -> list[dict]:
                 if k in ev.summary:
                     row[k] = ev.summary[k]
             row["trace"] = placement_trace(result, gt_kf)
+            if traces:
+                start = result.keyframes[0].travelled_distance_m if result.keyframes else 0.0
+                kf_xy = {k.id: k.pose for k in result.keyframes}
+                row["steps"] = [
+                    dict(
+                        travel_m=st.travel_m - start,
+                        error_m=err,
+                        tests=st.tests,
+                        support=st.support,
+                        rival_support=st.rival_support,
+                        chain_m=st.chain_m,
+                        accepted=st.accepted,
+                        best=st.best,
+                        xy=[kf_xy[st.keyframe_id].x, kf_xy[st.keyframe_id].y],
+                        **st.measures,
+                    )
+                    for st, err in zip(
+                        result.relocalisation_trace, trace_errors(result, gt_kf), strict=True
+                    )
+                ]
         except Exception as exc:  # noqa: BLE001
             row["error"] = f"{type(exc).__name__}: {exc}"
             traceback.print_exc()
@@ -507,6 +532,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--smoke", action="store_true", help="the simulator only, one session (a quick check)"
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter override, as for wifi-lc (repeatable; measuring alternatives)",
+    )
+    ap.add_argument(
+        "--traces",
+        action="store_true",
+        help="also write relocalisation_traces.json: every step of every case's placement",
+    )
     args = ap.parse_args(argv)
     datasets = ["sim"] if args.smoke else [d for d in args.datasets.split(",") if d]
     unknown = set(datasets) - set(ALL_DATASETS)
@@ -521,7 +558,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {pool.submit(run_task, t): t for t in tasks}
+        futures = {pool.submit(run_task, t, args.set, args.traces): t for t in tasks}
         for fut in as_completed(futures):
             t = futures[fut]
             try:
@@ -549,8 +586,14 @@ def main(argv: list[str] | None = None) -> int:
         "where the travel went (m, with the true placement leading)", TRACE_HEADER, trace_rows(rows)
     )
     wl.print_table("per dataset", AGG_HEADER, agg_rows(aggs))
+    if args.traces:
+        (args.out / "relocalisation_traces.json").parent.mkdir(parents=True, exist_ok=True)
+        (args.out / "relocalisation_traces.json").write_text(
+            json.dumps({f"{r['dataset']}:{r['case']}": r.pop("steps", []) for r in rows}) + "\n"
+        )
     report = {
         "smoke": args.smoke,
+        "overrides": args.set,
         "rows": rows,
         "aggregates": aggs,
         "goals": GOALS,

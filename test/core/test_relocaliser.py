@@ -125,3 +125,29 @@ def test_the_trace_records_every_keyframe_and_the_tests_of_its_best_fit():
     assert early.tests and not early.accepted
     reloc.start_session()
     assert reloc.trace == []
+
+
+def test_the_map_own_level_lowers_the_match_similarity_bar_only():
+    """True matches that score 0.38 (a building with few APs) stay below the verifier's bar
+    (0.4) but pass the map's own level when that is lower; a higher level changes nothing."""
+    route = l_route()
+
+    def weak(map_xy, at):
+        ids, sims = similarities(map_xy, at)
+        return ids, sims * 0.38 / 0.9
+
+    def placed(bar, **overrides):
+        reloc = make(route, **overrides)
+        reloc.map_similarity_bar = bar
+        to_odom = inverse(OFFSET)
+        for m, t in enumerate(route):
+            kf = Keyframe(1000 + m, float(m), compose(to_odom, Pose2(*t)), float(m), None, 1)
+            if reloc.add(kf, *weak(route[:, :2], t)) is not None:
+                return reloc
+        return None
+
+    assert placed(None) is None
+    assert placed(0.6) is None  # never above the verifier's bar
+    got = placed(0.3)
+    assert got is not None and got.similarity_bar == 0.3
+    assert placed(0.3, similarity_bar_from_map=False) is None

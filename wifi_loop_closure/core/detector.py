@@ -37,6 +37,7 @@ import numpy as np
 from .candidates import CandidateIndex, dense_row
 from .closure_gate import ClosureGate
 from .fingerprint import Fingerprint
+from .map_contrast import MapContrast, measure_map_contrast
 from .map_store import WifiMap
 from .params import Config
 from .relocaliser import Placement, Relocaliser, nearest_map_keyframe, placement_closure
@@ -199,6 +200,7 @@ class LoopClosureDetector:
         # inter-session closures wait here until then and go out only if they agree.
         self.relocaliser: Relocaliser | None = None
         self._map_poses = np.zeros((0, 3))
+        self.map_contrast: MapContrast | None = None
         self._held: list[LoopClosure] = []
         self.thresholds = AdaptiveThresholds(cfg.section("detection"), cfg.section("verification"))
         self._xy = np.zeros((64, 2))  # odometry positions by id, grown by doubling
@@ -237,7 +239,26 @@ class LoopClosureDetector:
             self.relocaliser = Relocaliser(
                 reloc, self._map_poses, self.index.min_similarity, self.verifier
             )
+            if reloc.similarity_bar_from_map:
+                self._measure_map_contrast(wmap)
         self._count("map_keyframes", len(wmap.keyframes))
+
+    def _measure_map_contrast(self, wmap: WifiMap) -> None:
+        """The map's own similarity levels (core/map_contrast.py) for the relocaliser."""
+        assert self.relocaliser is not None
+        det = self.cfg.section("detection")
+        n = len(wmap.keyframes)
+        self.map_contrast = measure_map_contrast(
+            wmap.keyframes,
+            self._map_poses[:, :2],
+            lambda kf: self.index.scores(kf.fingerprint, n - 1),
+            lambda a, b: float(self.similarity.pair(a.fingerprint, b.fingerprint)),
+            det.adaptive_far_m,
+            det.adaptive_far_quantile,
+        )
+        if self.map_contrast is not None:
+            frac = self.cfg["verification.adaptive_match_fraction"]
+            self.relocaliser.map_similarity_bar = self.map_contrast.level(frac)
 
     def _begin(self, kf: Keyframe) -> bool:
         """Bookkeeping of session boundaries; True when kf starts a session."""
@@ -433,6 +454,10 @@ class LoopClosureDetector:
         out = self.thresholds.report()
         out["odometry_noise_scale"] = round(self.gate.consistency.scale, 4)
         out["window_keyframes"] = self.verifier.window_size
+        if self.map_contrast is not None and self.relocaliser is not None:
+            out["map_s_near_median"] = round(self.map_contrast.s_near, 4)
+            out["map_s_far_quantile"] = round(self.map_contrast.s_far, 4)
+            out["relocalisation_similarity_bar"] = round(self.relocaliser.similarity_bar, 4)
         out["closures_held"] = self.gate.waiting
         return out
 

@@ -654,6 +654,15 @@ class RelocalisationParams(Section):
         0.0,
         100.0,
     )
+    similarity_bar_from_map: bool = param(
+        True,
+        "The bar on a placement's mean match similarity is the lower of "
+        "verification.min_mean_match_similarity and the map's own level s_far + "
+        "verification.adaptive_match_fraction x (s_near - s_far), measured once at load "
+        "from its keyframes (consecutive ones: s_near; ones further apart than "
+        "detection.adaptive_far_m in the map frame: the detection.adaptive_far_quantile "
+        "level s_far). false: the verification bar alone.",
+    )
 
 
 # --- backend (PoseGraphBackend) ---

@@ -101,6 +101,9 @@ class TraceStep:
     rival_support: float = 0.0
     chain_m: float = 0.0  # travel over which the accepted placements have agreed so far
     accepted: bool = False
+    # what the tests compared: matched and fitted path (m), mean match similarity and its
+    # bar, mean residual (m)
+    measures: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 class Relocaliser:
@@ -118,6 +121,8 @@ class Relocaliser:
         self.map_poses = np.asarray(map_poses, dtype=float).reshape(-1, 3)
         self.min_similarity = min_similarity
         self.verifier = verifier
+        # the map's own level for the match-similarity bar (core/map_contrast.py), if any
+        self.map_similarity_bar: float | None = None
         self.counters: dict[str, int] = {}
         self.start_session()
 
@@ -182,6 +187,15 @@ class Relocaliser:
         if kf.travelled_distance_m - self._chain_start < self.p.confirm_travel_m:
             return None
         return placement
+
+    @property
+    def similarity_bar(self) -> float:
+        """The mean match similarity a placement needs: the verifier's, or the map's own
+        level where that is lower (a building whose true matches score low)."""
+        bar = float(self.verifier.min_mean_match_sim)
+        if self.p.similarity_bar_from_map and self.map_similarity_bar is not None:
+            bar = min(bar, self.map_similarity_bar)
+        return bar
 
     def _track(self) -> range:
         """Positions in the session lists of the latest max_track_m of path."""
@@ -250,7 +264,7 @@ class Relocaliser:
             spread = math.sqrt(float(wn @ ((src - wn @ src) ** 2).sum(axis=1)))
         # every test, in the order failures are counted; the trace (bench/relocalisation.py)
         # records them all, so one can see which test holds a true placement back
-        tests = {
+        tests: dict[str, bool | np.bool_] = {
             # fractions of path, not of keyframes: a robot standing still adds no evidence
             "inliers": len(used) >= p.min_inliers
             and path[used].sum() >= p.min_inlier_fraction * path.sum(),
@@ -258,7 +272,7 @@ class Relocaliser:
             "latest": bool(inl[-1]),
             "travel": float(path[used].sum()) >= p.min_travel_m,
             # as in verification: a real revisit matches well, a look-alike only just
-            "similarity": len(w) > 0 and float(w.mean()) >= self.verifier.min_mean_match_sim,
+            "similarity": len(w) > 0 and float(w.mean()) >= self.similarity_bar,
             "spread": spread >= self.verifier.min_spread,
             "residual": len(used) > 0 and float(fit.residuals.mean()) < p.max_mean_residual_m,
             "ambiguity": rival_support * p.min_ambiguity_ratio <= best_support,
@@ -267,9 +281,16 @@ class Relocaliser:
             self._ids[-1],
             self._travel[-1],
             (float(fit.angle), float(fit.translation[0]), float(fit.translation[1])),
-            tests,
+            {name: bool(ok) for name, ok in tests.items()},
             best_support,
             rival_support,
+            measures={
+                "matched_path_m": float(path[used].sum()),
+                "path_m": float(path.sum()),
+                "mean_similarity": float(w.mean()) if len(w) else 0.0,
+                "similarity_bar": self.similarity_bar,
+                "residual_m": float(fit.residuals.mean()) if len(used) else math.inf,
+            },
         )
         failed = next((name for name, ok in tests.items() if not ok), None)
         if failed is not None:

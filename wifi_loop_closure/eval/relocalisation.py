@@ -150,6 +150,27 @@ def evaluate_session(result: PipelineResult, gt_kf: np.ndarray) -> SessionEvalua
 TRACE_TESTS = ("inliers", "latest", "travel", "similarity", "spread", "residual", "ambiguity")
 
 
+def trace_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None]:
+    """Per step of result.relocalisation_trace, how far (m) its best fit put the latest
+    keyframe from the truth (None: no fit or no ground truth there)."""
+    fit = map_to_ground_truth(result)
+    out: list[float | None] = [None] * len(result.relocalisation_trace)
+    if fit is None or not result.keyframes:
+        return out
+    first_id = result.keyframes[0].id
+    gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
+    for k, step in enumerate(result.relocalisation_trace):
+        n = step.keyframe_id - first_id
+        if step.best is None or not 0 <= n < len(gt_kf) or not np.isfinite(gt_kf[n]).all():
+            continue
+        kf = result.keyframes[n].pose
+        angle, tx, ty = step.best
+        c, s = math.cos(angle), math.sin(angle)
+        at = fit.apply(np.array([[c * kf.x - s * kf.y + tx, s * kf.x + c * kf.y + ty]]))[0]
+        out[k] = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1])
+    return out
+
+
 def placement_trace(result: PipelineResult, gt_kf: np.ndarray) -> dict[str, float | None]:
     """Where a session's travel went before it was placed (from result.relocalisation_trace):
     the travel (m) at which the relocaliser's best fit first put the latest keyframe within
@@ -161,33 +182,24 @@ def placement_trace(result: PipelineResult, gt_kf: np.ndarray) -> dict[str, floa
     out: dict[str, float | None] = dict.fromkeys(
         ["lead_m", *(f"{t}_m" for t in TRACE_TESTS), "all_m", "accepted_m", "false_all_m"]
     )
-    fit = map_to_ground_truth(result)
     trace = result.relocalisation_trace
-    if fit is None or not trace or not result.keyframes:
+    if not trace or not result.keyframes:
         return out
-    first_id = result.keyframes[0].id
-    gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
+    errors = trace_errors(result, gt_kf)
     limit, _ = _limits(result.config)
-
     start = result.keyframes[0].travelled_distance_m  # travel counts from there (summary)
 
     def first(key: str, travel: float) -> None:
         if out[key] is None:
             out[key] = travel - start
 
-    for step in trace:
+    for step, err in zip(trace, errors):
         if step.accepted:
             first("accepted_m", step.travel_m)
-        n = step.keyframe_id - first_id
-        if step.best is None or not 0 <= n < len(gt_kf) or not np.isfinite(gt_kf[n]).all():
+        if err is None:
             continue
-        kf = result.keyframes[n].pose
-        angle, tx, ty = step.best
-        c, s = math.cos(angle), math.sin(angle)
-        at = fit.apply(np.array([[c * kf.x - s * kf.y + tx, s * kf.x + c * kf.y + ty]]))[0]
-        true = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1]) <= limit
         passed = all(step.tests.values()) and bool(step.tests)
-        if not true:
+        if err > limit:
             if passed:
                 first("false_all_m", step.travel_m)
             continue
