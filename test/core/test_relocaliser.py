@@ -118,13 +118,13 @@ def test_the_trace_records_every_keyframe_and_the_tests_of_its_best_fit():
     last = reloc.trace[-1]
     assert last.accepted and all(last.tests.values())
     assert last.chain_m >= Config().section("relocalisation").confirm_travel_m
-    assert not any(s.accepted for s in reloc.trace[:-1])
+    assert not any(s.accepted for s in list(reloc.trace)[:-1])
     # no fit is tried before the track with candidates spans min_travel_m
     early = [s for s in reloc.trace if s.best is not None][0]
     assert early.travel_m >= Config().section("relocalisation").min_travel_m
     assert early.tests and not early.accepted
     reloc.start_session()
-    assert reloc.trace == []
+    assert len(reloc.trace) == 0
 
 
 def test_the_map_own_level_lowers_the_match_similarity_bar_only():

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -58,6 +59,8 @@ _RIVALS_REFITTED = 3
 _RIVAL_YAW = math.radians(45.0)
 # refits of the best hypothesis (associate nearest candidates, fit again)
 _REFITS = 3
+# trace steps kept (the latest): a live session that never places keeps no more
+_TRACE_KEPT = 10_000
 # the counter of each acceptance test that fails
 _FAILURE_COUNTER = {
     "inliers": "relocalisation_too_few_inliers",
@@ -136,8 +139,8 @@ class Relocaliser:
         self._agreeing: list[Placement] = []  # accepted placements of the latest keyframes
         self._chain_start = 0.0  # travel where the agreeing placements began
         self._kept = (np.zeros(0), np.zeros((0, 2)))  # best hypotheses of the last keyframe
-        # per keyframe of the session so far (as long as the track lists above)
-        self.trace: list[TraceStep] = []
+        # per keyframe of the session so far (the latest _TRACE_KEPT)
+        self.trace: deque[TraceStep] = deque(maxlen=_TRACE_KEPT)
         self._step: TraceStep | None = None  # the latest keyframe's, set by _place
 
     def _count(self, reason: str) -> None:
