@@ -33,6 +33,7 @@
       max_candidates: 5
     verification:
       window_size: 20
+      window_length_m: 0.0
       k_nearest: 2
       max_mean_residual_m: 3.0
       min_matched_pairs: 14
@@ -67,6 +68,7 @@
       min_ambiguity_ratio: 1.5
       confirm_travel_m: 6.0
       agreement_m: 2.0
+      similarity_bar_from_map: true
     evaluation:
       max_position_error_m: 3.0
       max_yaw_error_deg: 10.0
