@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from wifi_loop_closure.core.alignment import RigidFit
 from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.planar import compose, inverse
-from wifi_loop_closure.core.relocaliser import Relocaliser
+from wifi_loop_closure.core.relocaliser import Placement, Relocaliser
 from wifi_loop_closure.core.types import Keyframe, Pose2
 from wifi_loop_closure.core.verification import SequenceVerifier
 
@@ -151,3 +152,30 @@ def test_the_map_own_level_lowers_the_match_similarity_bar_only():
     got = placed(0.3)
     assert got is not None and got.similarity_bar == 0.3
     assert placed(0.3, similarity_bar_from_map=False) is None
+
+
+def _placement_at(tx: float) -> Placement:
+    fit = RigidFit(0.0, np.array([tx, 0.0]), np.zeros(1), np.zeros(2), np.zeros(2))
+    z = np.zeros((1, 2))
+    return Placement(fit, np.zeros(1, dtype=np.int64), z, z, np.ones(1), 1.0, 0.0, 1)
+
+
+def test_one_outlying_placement_does_not_restart_the_confirmation():
+    """Placements at 0 m, then one 5 m off, then at 0 m again: the chain at 0 m carries on
+    (confirmed once 6 m have passed since it began); two fits that fail a test in a row
+    still end every chain."""
+    reloc = make(l_route())
+    p = Config().section("relocalisation")
+    confirmed = []
+    for travel, tx in [(0.0, 0.0), (2.0, 0.0), (3.0, 5.0), (4.5, 0.0), (6.0, 0.0)]:
+        reloc._xy.append((travel, 0.0))
+        kf = Keyframe(len(reloc._xy), travel, Pose2(travel, 0.0, 0.0), travel, None, 1)
+        confirmed.append(reloc._confirm(kf, _placement_at(tx)) is not None)
+    assert confirmed == [False, False, False, False, True]
+    assert p.confirm_travel_m == 6.0
+    assert reloc.counters["relocalisation_disagreed"] == 1
+    # a failing fit ends the chains: the confirmation starts again
+    assert reloc._confirm(kf, None) is None
+    kf = Keyframe(99, 7.0, Pose2(7.0, 0.0, 0.0), 7.0, None, 1)
+    reloc._xy.append((7.0, 0.0))
+    assert reloc._confirm(kf, _placement_at(0.0)) is None

@@ -27,7 +27,9 @@ in several look-alike places:
   - the mean residual is below `max_mean_residual_m`,
   - no hypothesis that places the latest keyframe elsewhere has more than
     1 / `min_ambiguity_ratio` of its support,
-  - and the accepted fits of every keyframe over the last `confirm_travel_m` of travel agree.
+  - and accepted fits have agreed one after the other over `confirm_travel_m` of travel
+    (a fit that fails a test restarts this; one that only disagrees starts a second chain
+    beside the first, so one outlying fit does not restart the confirmation).
 The best fits of the keyframe before join the hypotheses, so a placement does not depend
 on the candidates of the latest keyframes alone.
 The result is a `LoopClosure` from the map keyframe nearest to where the latest keyframe is
@@ -59,6 +61,8 @@ _RIVALS_REFITTED = 3
 _RIVAL_YAW = math.radians(45.0)
 # refits of the best hypothesis (associate nearest candidates, fit again)
 _REFITS = 3
+# chains of agreeing placements confirmed side by side (see Relocaliser._confirm)
+_CHAINS = 2
 # trace steps kept (the latest): a live session that never places keeps no more
 _TRACE_KEPT = 10_000
 # the counter of each acceptance test that fails
@@ -89,6 +93,14 @@ class Placement:
     def apply(self, pose: Pose2) -> Pose2:
         x, y = self.fit.apply(np.array([[pose.x, pose.y]]))[0]
         return Pose2(float(x), float(y), math.remainder(pose.yaw + self.fit.angle, math.tau))
+
+
+@dataclass
+class _Chain:
+    """Accepted placements that agree one after the other."""
+
+    start_m: float  # travel where the chain began
+    latest: Placement
 
 
 @dataclass(frozen=True)
@@ -136,8 +148,7 @@ class Relocaliser:
         self._travel: list[float] = []
         self._cand_ids: list[np.ndarray] = []
         self._cand_sims: list[np.ndarray] = []
-        self._agreeing: list[Placement] = []  # accepted placements of the latest keyframes
-        self._chain_start = 0.0  # travel where the agreeing placements began
+        self._chains: list[_Chain] = []  # of agreeing accepted placements
         self._kept = (np.zeros(0), np.zeros((0, 2)))  # best hypotheses of the last keyframe
         # per keyframe of the session so far (the latest _TRACE_KEPT)
         self.trace: deque[TraceStep] = deque(maxlen=_TRACE_KEPT)
@@ -166,28 +177,40 @@ class Relocaliser:
         self.trace.append(
             dataclasses.replace(
                 step,
-                chain_m=kf.travelled_distance_m - self._chain_start if self._agreeing else 0.0,
+                chain_m=max(
+                    (kf.travelled_distance_m - c.start_m for c in self._chains), default=0.0
+                ),
                 accepted=out is not None,
             )
         )
         return out
 
     def _confirm(self, kf: Keyframe, placement: Placement | None) -> Placement | None:
-        """The placement once the accepted placements have agreed over confirm_travel_m."""
+        """The placement once the accepted placements have agreed over confirm_travel_m.
+
+        A placement joins every chain whose latest placement it agrees with (puts the latest
+        keyframe within agreement_m of where that one does), or starts a chain; the latest
+        _CHAINS chains are kept, so one outlying fit between agreeing ones does not restart
+        the confirmation of the placement it interrupted. A keyframe whose best fit fails a
+        test ends every chain."""
         if placement is None:
-            self._agreeing = []
+            self._chains = []
             return None
         latest = np.array([self._xy[-1]])
-        if self._agreeing:
-            prev = self._agreeing[-1].fit.apply(latest)[0]
-            now = placement.fit.apply(latest)[0]
-            if math.hypot(*(prev - now)) > self.p.agreement_m:
+        now = placement.fit.apply(latest)[0]
+        travel = kf.travelled_distance_m
+        joined = []
+        for chain in self._chains:
+            prev = chain.latest.fit.apply(latest)[0]
+            if math.hypot(*(prev - now)) <= self.p.agreement_m:
+                chain.latest = placement
+                joined.append(chain)
+        if not joined:
+            if self._chains:
                 self._count("relocalisation_disagreed")
-                self._agreeing = []
-        if not self._agreeing:
-            self._chain_start = kf.travelled_distance_m
-        self._agreeing.append(placement)
-        if kf.travelled_distance_m - self._chain_start < self.p.confirm_travel_m:
+            joined = [_Chain(travel, placement)]
+            self._chains = (self._chains + joined)[-_CHAINS:]
+        if travel - min(c.start_m for c in joined) < self.p.confirm_travel_m:
             return None
         return placement
 
