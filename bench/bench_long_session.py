@@ -8,7 +8,7 @@ The peak RSS is that process's own (os.wait4), so sizes do not mix. Goals: a 4 h
 <= 60 s, peak RSS <= 600 MB, memory linear in the keyframes (MB per 1 000 keyframes reported
 per size).
 
-    python bench/bench_long_session.py [--smoke] [--hours 4 8]
+    python bench/bench_long_session.py [--smoke] [--hours 4 8] [--set NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def _wifi_lc(*args: str) -> list[str]:
     return [sys.executable, "-m", "wifi_loop_closure.cli.main", *args]
 
 
-def run_one(duration_s: float, tmp: Path, timeout_s: float) -> dict:
+def run_one(duration_s: float, tmp: Path, timeout_s: float, sets: list[str] = ()) -> dict:
     bag = tmp / f"s{int(duration_s)}"
     subprocess.run(
         _wifi_lc("simulate", "--out", str(tmp), "--name", bag.name, "--duration-s", str(duration_s))
@@ -44,7 +44,8 @@ def run_one(duration_s: float, tmp: Path, timeout_s: float) -> dict:
     out = tmp / f"out{int(duration_s)}"
     t = time.perf_counter()
     proc = subprocess.Popen(
-        _wifi_lc("process", str(bag), "--out", str(out), "--quiet"),
+        _wifi_lc("process", str(bag), "--out", str(out), "--quiet")
+        + [a for s in sets for a in ("--set", s)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
@@ -77,12 +78,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hours", type=float, nargs="+", default=[4.0, 8.0])
     ap.add_argument("--timeout-s", type=float, default=3000.0, help="per session")
     ap.add_argument("--out", type=Path, default=None, help="JSON folder (bench/results)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter for `wifi-lc process` (e.g. backend.update_every_keyframes=1, the "
+        "update per keyframe as before it), repeatable",
+    )
     args = ap.parse_args(argv)
     durations = [60.0] if args.smoke else [3600.0 * h for h in args.hours]
     rows = []
     with tempfile.TemporaryDirectory(prefix="wlc_long_") as tmp:
         for d in durations:
-            rows.append(run_one(d, Path(tmp), args.timeout_s))
+            rows.append(run_one(d, Path(tmp), args.timeout_s, args.set))
             r = rows[-1]
             print(
                 f"{d / 3600:.2f} h: {r['keyframes']} keyframes, wall {r['wall_s']:.1f} s, "
@@ -105,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             for r in rows
         ],
     )
-    res = {"figure": 6, "name": NAME, "smoke": args.smoke, "rows": rows}
+    res = {"figure": 6, "name": NAME, "smoke": args.smoke, "set": args.set, "rows": rows}
     print(f"wrote {wl.write_json(NAME, res, args.out)}")
     return 0 if all(r["exit_code"] == 0 for r in rows) else 1
 

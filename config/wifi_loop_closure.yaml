@@ -92,6 +92,7 @@
       robust_kernel: cauchy
       robust_kernel_scale: 3.0
       loop_extra_iterations: 1
+      update_every_keyframes: 20
       relinearize_threshold: 0.1
       relinearize_skip: 1
       max_pending_closures: 100
@@ -130,6 +131,7 @@
       publish_tf: true
       tf_rate_hz: 20.0
       path_period_s: 1.0
+      backend_flush_period_s: 0.5
       tf_future_dating_s: 0.2
       odom_timeout_s: 1.0
       expected_scan_period_s: 5.0

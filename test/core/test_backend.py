@@ -435,8 +435,9 @@ def test_closures_added_together_equal_one_by_one(drift):
     """One iSAM2 update for closures that arrive together (issue 14 §3): the same statuses,
     the same graph, and the same estimate (within a millimetre) as one update each."""
     odom, trav = drift
-    seq = _closures_together(Config(HONEST), odom, trav, together=False)
-    bat = _closures_together(Config(HONEST), odom, trav, together=True)
+    each = Config({**HONEST, "backend.update_every_keyframes": 1})  # no batching otherwise
+    seq = _closures_together(each, odom, trav, together=False)
+    bat = _closures_together(each, odom, trav, together=True)
     assert bat.counters["loop_batches"] == 1 and bat.counters["loops_batched"] == 3
 
     # 3 closures' updates and extra iterations collapse into one of each
@@ -471,7 +472,8 @@ def test_estimate_fetched_lazily_equals_a_fresh_one(drift):
     correction is read): the correction it reports is the one a fresh estimate gives, and
     odometry-only keyframes do not fetch it."""
     odom, trav = drift
-    backend = PoseGraphBackend(Config(HONEST).section("backend"))
+    cfg = Config({**HONEST, "backend.update_every_keyframes": 1})  # every keyframe in iSAM2
+    backend = PoseGraphBackend(cfg.section("backend"))
     for kf in keyframes(odom, trav):
         backend.add_keyframe(kf)
         if kf.id == 160:
@@ -485,6 +487,41 @@ def test_estimate_fetched_lazily_equals_a_fresh_one(drift):
     # one fetch per closure and per correction read above, not one per keyframe
     assert backend.counters["estimates_fetched"] <= 8
     assert backend.counters["isam_updates"] > 300
+
+
+def test_updates_over_n_keyframes_delay_a_closure_at_most_n_minus_1(drift):
+    """backend.update_every_keyframes (issue 15 §5): one iSAM2 update per N keyframes, with
+    the closures that came with them. A closure reaches iSAM2 (and map->odom) at most N - 1
+    keyframes later, at once on flush(), and the map is the one of an update per keyframe."""
+    odom, trav = drift
+    each = run(Config({**HONEST, "backend.update_every_keyframes": 1}), odom, trav)
+    backend = PoseGraphBackend(
+        Config({**HONEST, "backend.update_every_keyframes": 10}).section("backend")
+    )
+    corrections = {}
+    for kf in keyframes(odom, trav):
+        backend.add_keyframe(kf)
+        for i, j in CLOSURES:
+            if kf.id == j:
+                assert backend.add_loop_closure(true_closure(TRUTH, i, j)) == "added"
+        corrections[kf.id] = backend.latest_correction()
+        if kf.id == 168:  # map->odom is iSAM2's: it maps the keyframe onto its estimate
+            fresh = backend._isam.calculateEstimatePose2(168)
+            p = compose(corrections[168], kf.pose)
+            assert math.hypot(p.x - fresh.x(), p.y - fresh.y()) < 1e-9
+    # updates at keyframes 9, 19, ...: the closure that came with 160 waits for 168
+    assert all(corrections[k] == corrections[159] for k in range(160, 168))
+    moved = between(corrections[167], corrections[168])
+    assert math.hypot(moved.x, moved.y) > 0.5
+    # the last closure (160, 320) came with the last keyframe: held until flushed
+    assert corrections[320] == corrections[319]
+    backend.flush()
+    assert backend.latest_correction() != corrections[320]
+    assert backend.counters["isam_updates"] * 5 < each.counters["isam_updates"]
+    for b in (each, backend):
+        b.iterate(3)
+    a, b = each.optimized_array()[1], backend.optimized_array()[1]
+    assert np.max(np.hypot(*(a[:, :2] - b[:, :2]).T)) < 0.01  # measured 0.2 mm
 
 
 def test_chained_initial_guess_matches_eager_estimate(drift):

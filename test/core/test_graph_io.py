@@ -13,7 +13,9 @@ from wifi_loop_closure.core.params import Config
 from wifi_loop_closure.core.types import LoopClosure
 
 TRUTH = square_truth(side_m=10.0, laps=2)  # ids 0..80
-EXACT = Config({"backend.relinearize_threshold": 1e-6})
+# One update per keyframe and closure, as from_pose_graph rebuilds it: the Cauchy kernel on
+# this drift has more than one optimum, and the order of updates picks one.
+EXACT = Config({"backend.relinearize_threshold": 1e-6, "backend.update_every_keyframes": 1})
 
 
 def build(cfg: Config = EXACT) -> PoseGraphBackend:

@@ -4,7 +4,11 @@ Each keyframe id is a Pose2 variable (the GTSAM key is the id itself). The first
 prior; each further one a BetweenFactorPose2 to the previous keyframe from the odometry poses,
 whose sigmas grow with the distance travelled between them. Loop closures are BetweenFactorPose2
 with their own covariance under a robust kernel. Every update hands iSAM2 only the new factors
-and values.
+and values, and new factors wait to be handed over together: one update per
+`backend.update_every_keyframes` keyframes, closures included, since a closure re-eliminates
+the loop it closes and the closures of neighbouring keyframes close nearly the same loop.
+Whatever reads the optimised poses (and a relocalisation) applies what waits first; map->odom
+is iSAM2's as it is (`flush` to include what waits).
 
 Frames: keyframe poses are odometry (`odom`) poses; optimised poses live in `map`. The correction
 map->odom is T = optimised(latest) ∘ odom(latest)^-1, and newer odometry p maps to T ∘ p.
@@ -178,7 +182,14 @@ class PoseGraphBackend:
         self._lam = 1.0  # the lambda the loop factors in iSAM2 carry
         self._robust = self._make_kernel()
         self.counters: Counter[str] = Counter()
-        self._est_id: int | None = None  # latest keyframe in iSAM2 (its estimate is cached)
+        self._est_id: int | None = None  # latest keyframe in the graph (held or in iSAM2)
+        self._applied_id: int | None = None  # latest keyframe in iSAM2 (its estimate is cached)
+        # What waits for the next update (backend.update_every_keyframes): one update for the
+        # keyframes and closures of several keyframes re-eliminates what they touch once.
+        self._held_graph = gtsam.NonlinearFactorGraph()
+        self._held_values = gtsam.Values()
+        self._held_keyframes = 0
+        self._held_loops = 0
         self._session: int | None = None  # session of the latest keyframe
         self._new_session = False  # start_session() called: the next keyframe starts one
         self._session_of: dict[int, int] = {}
@@ -267,9 +278,7 @@ class PoseGraphBackend:
                 kf.id, kf.stamp, pose, travelled, odom_cov=self.odometry_covariance(dist, turn)
             )
         factors, added_loops, routed = self._take_ready_pending(factors)
-        self._update(factors[0], factors[1])
-        if added_loops:
-            self._extra_iterations()
+        self._hold(factors[0], factors[1], keyframes=1, loops=added_loops)
         self.counters["keyframes_added"] += 1
         self._route_ready(routed)
         return True
@@ -337,6 +346,7 @@ class PoseGraphBackend:
         """`lc` ties the floating session to an anchored one: insert the session there."""
         fl = self._floating
         assert fl is not None  # _route relocalises only with a floating keyframe
+        self._apply_held()  # the anchor's estimate must include everything before
         est = self._isam.calculateEstimate()
         z = lc.relative_pose
         if lc.from_id in fl.poses:  # the floating keyframe is `from`
@@ -370,7 +380,7 @@ class PoseGraphBackend:
         self._floating = None
         self._anchored.add(fl.session)
         last = fl.ids[-1]
-        self._est_id = last
+        self._est_id = self._applied_id = last
         self._isam.update(graph, values)
         self.counters["isam_updates"] += 1
         self._latest_estimate = None
@@ -456,6 +466,7 @@ class PoseGraphBackend:
             # closures the chained guess is the estimate (an odometry factor alone does not
             # move the newest pose), so iSAM2 is asked only after a closure.
             if not self._chain_fresh or self._chain_pose is None:
+                self._apply_held()  # the estimate is read from iSAM2: nothing may wait
                 self._chain_pose = self._latest()
             initial = compose(self._chain_pose, rel)
         values.insert(kid, _gtsam_pose(initial))
@@ -490,9 +501,8 @@ class PoseGraphBackend:
     def _flush_batch(self) -> None:
         batch, self._batch = self._batch, None
         if batch is not None and batch.size():
-            self._update(batch, gtsam.Values())
-            self._extra_iterations()
             self.counters["loop_batches"] += 1
+            self._hold(batch, gtsam.Values(), loops=batch.size())
             self.counters["loops_batched"] += batch.size()
 
     def add_loop_closure(self, lc: LoopClosure) -> str:
@@ -563,8 +573,7 @@ class PoseGraphBackend:
             return ADDED
         graph = gtsam.NonlinearFactorGraph()
         self._add_loop_factor(graph, lc, cov)
-        self._update(graph, gtsam.Values())
-        self._extra_iterations()
+        self._hold(graph, gtsam.Values(), loops=1)
         return ADDED
 
     def _route_ready(self, items: list[_Pending]) -> None:
@@ -582,7 +591,7 @@ class PoseGraphBackend:
         graph.add(
             gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), self._loop_noise(cov))
         )
-        self._chain_fresh = False  # the closure moves the chain: fetch the estimate next time
+        # The chain stays fresh until the closure reaches iSAM2 (iterate() then marks it).
         self._graph.loops.append(Edge(lc.from_id, lc.to_id, rel, cov))
         self.closures_in_graph.append(lc)
         self._observe_innovation(lc)
@@ -673,22 +682,68 @@ class PoseGraphBackend:
         return None
 
     # ------------------------------------------------------------------ optimisation
+    def _hold(
+        self,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        *,
+        keyframes: int = 0,
+        loops: int = 0,
+    ) -> None:
+        """Keep new factors for the next update, which comes once `update_every_keyframes`
+        keyframes wait, or N - 1 with a closure among them (N = 1: every keyframe and every
+        closure at once)."""
+        self._held_graph.push_back(graph)
+        self._held_values.insert(values)
+        self._held_keyframes += keyframes
+        self._held_loops += loops
+        n = self._p.update_every_keyframes
+        if self._held_keyframes >= n or (self._held_loops and self._held_keyframes >= n - 1):
+            self._apply_held()
+
+    def _apply_held(self) -> None:
+        """One iSAM2 update with every held factor; the settling iterations if it closes loops."""
+        if not self._held_graph.size() and not self._held_values.size():
+            return
+        graph, values, loops = self._held_graph, self._held_values, self._held_loops
+        self._held_graph, self._held_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        self._held_keyframes = self._held_loops = 0
+        self._update(graph, values)
+        if loops:
+            self._extra_iterations()
+
+    @property
+    def held_closures(self) -> int:
+        """Closures in the graph that wait for the next iSAM2 update."""
+        return self._held_loops
+
+    def flush(self) -> None:
+        """Hand iSAM2 every keyframe and closure that waits for the next update (see
+        backend.update_every_keyframes); the optimised poses read below include them anyway,
+        but `latest_correction` reads iSAM2 as it is."""
+        self._apply_held()
+
     def _update(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, settle: bool = False
     ) -> None:
         assert self._est_id is not None  # the graph has a keyframe
         if settle:
-            self._isam.update(graph, values, self._settle)
+            res = self._isam.update(graph, values, self._settle)
         else:
-            self._isam.update(graph, values)
+            res = self._isam.update(graph, values)
         self.counters["isam_updates"] += 1
+        # the work of an update, whatever the machine's load: what the benches compare
+        self.counters["isam_variables_reeliminated"] += res.getVariablesReeliminated()
+        self.counters["isam_variables_relinearized"] += res.getVariablesRelinearized()
+        self._applied_id = self._est_id  # nothing held: the caller passes what waits
         self._latest_estimate = None  # fetched lazily (latest_estimate): most updates never ask
 
     def _latest(self) -> Pose2:
-        """The latest keyframe's optimised pose (one iSAM2 back-substitution when stale)."""
-        assert self._est_id is not None  # the graph has a keyframe
+        """The optimised pose of the latest keyframe in iSAM2 (one back-substitution when
+        stale)."""
+        assert self._applied_id is not None  # iSAM2 has a keyframe
         if self._latest_estimate is None:
-            self._latest_estimate = _pose(self._isam.calculateEstimatePose2(self._est_id))
+            self._latest_estimate = _pose(self._isam.calculateEstimatePose2(self._applied_id))
             self.counters["estimates_fetched"] += 1
         return self._latest_estimate
 
@@ -700,6 +755,7 @@ class PoseGraphBackend:
         """n more iSAM2 updates without new factors, e.g. to settle the map before saving it."""
         if self._est_id is None:
             return
+        self._apply_held()
         for _ in range(n):
             self._update(gtsam.NonlinearFactorGraph(), gtsam.Values(), settle=True)
         self._chain_fresh = False  # relinearisation may have moved the chain
@@ -723,6 +779,7 @@ class PoseGraphBackend:
         have not relocalised keep their odometry pose."""
         out: dict[int, Pose2] = {}
         if self._est_id is not None:
+            self._apply_held()
             est = self._isam.calculateEstimate()
             out = {i: _pose(est.atPose2(i)) for i in self._graph.ids}
         if self._abandoned or self._floating is not None:
@@ -754,11 +811,13 @@ class PoseGraphBackend:
         return stamps, arr
 
     def latest_correction(self) -> Pose2:
-        """map->odom: optimised(latest) ∘ odom(latest)^-1; identity before any keyframe and
+        """map->odom: optimised(latest) ∘ odom(latest)^-1 for the latest keyframe in iSAM2
+        (keyframes and closures that wait for the next update, backend.update_every_keyframes,
+        are not in it yet: `flush` first to include them); identity before any keyframe and
         while the current session has not relocalised (where it is in the map is unknown)."""
-        if self._est_id is None or self._floating is not None:
+        if self._applied_id is None or self._floating is not None:
             return Pose2(0.0, 0.0, 0.0)
-        return compose(self._latest(), inverse(self._graph.poses[self._est_id]))
+        return compose(self._latest(), inverse(self._graph.poses[self._applied_id]))
 
     def corrected_pose(self, odom_pose: Pose2) -> Pose2:
         """An odometry pose (newer than the latest keyframe) in the map frame."""
@@ -768,6 +827,7 @@ class PoseGraphBackend:
     def pose_graph(self) -> PoseGraph:
         """The graph as built (odometry poses, odometry and loop edges), for writing as g2o.
         Odometry edges carry the noise the graph weighs them with: the model times lambda."""
+        self._apply_held()  # lambda moves when held closures reach iSAM2
         g = self._graph
         return PoseGraph(dict(g.poses), dict(g.stamps), self._scaled_odometry(), list(g.loops))
 
@@ -781,6 +841,7 @@ class PoseGraphBackend:
 
     def factor_graph(self) -> gtsam.NonlinearFactorGraph:
         """All factors given to iSAM2 so far (a copy of its nonlinear graph)."""
+        self._apply_held()
         out = gtsam.NonlinearFactorGraph()
         factors = self._isam.getFactorsUnsafe()
         for i in range(factors.size()):
@@ -803,6 +864,7 @@ class PoseGraphBackend:
     def map_factors(self) -> list[MapFactor]:
         """Every factor in the graph (priors, odometry, loops) with its noise (odometry: the
         model times lambda, as in `pose_graph`)."""
+        self._apply_held()
         robust = self.robust_text()
         out = list(self._priors)
         out += [

@@ -770,6 +770,18 @@ class BackendParams(Section):
         0,
         100,
     )
+    update_every_keyframes: int = param(
+        20,
+        "iSAM2 is updated once per this many keyframes, with every keyframe and loop "
+        "closure that arrived since (a closure waits for at most N-1 more keyframes; reading "
+        "the optimised poses, a relocalisation and the backend node's flush timer, "
+        "ros.backend_flush_period_s, apply what waits at once). A closure of a revisit "
+        "re-eliminates the loop it closes, and the closures of consecutive keyframes close "
+        "nearly the same loop: one update for them costs about one closure. 1: an update "
+        "per keyframe and per closure.",
+        1,
+        1000,
+    )
     relinearize_threshold: float = param(
         0.1,
         "iSAM2 relinearisation threshold on the tangent-space delta (GTSAM's default); "

@@ -5,9 +5,10 @@ most every `ros.path_period_s` and within that period of the latest change (a pa
 every keyframe, so one per keyframe would cost O(N^2) over a session); the optimised keyframes
 and closure edges as RViz markers (wifi_loop_closure/optimized_markers, map frame, at most
 1 Hz); the corrected latest pose (wifi_loop_closure/corrected_odom: each odometry message
-mapped through map->odom); and map->odom on /tf at a fixed rate (`ros.tf_rate_hz`, as
-slam_toolbox does: TF users see it even while the robot stands still) where tf2_ros imports
-(a real ROS install; PyPI has no tf2_ros).
+mapped through map->odom, which includes a closure once iSAM2 has it: at once, or within
+`ros.backend_flush_period_s` while closures come faster); and map->odom on /tf at a fixed
+rate (`ros.tf_rate_hz`, as slam_toolbox does: TF users see it even while the robot stands
+still) where tf2_ros imports (a real ROS install; PyPI has no tf2_ros).
 """
 
 from __future__ import annotations
@@ -113,6 +114,11 @@ class BackendNode(Node):
         )
         if self._path_period > 0:
             self.create_timer(self._path_period, self._publish_path_if_due, clock=steady_clock())
+        # The core batches iSAM2 updates over keyframes. A closure goes in at once unless the
+        # last update was less than a period ago (a backlog: then the timer takes it).
+        self._flush_period = ros.backend_flush_period_s
+        self._flushed_at = -math.inf
+        self.create_timer(self._flush_period, self._flush, clock=steady_clock())
         self._odom_pub = self.create_publisher(
             Odometry, topics.relative(topics.CORRECTED_ODOM), qos.default_qos()
         )
@@ -182,6 +188,10 @@ class BackendNode(Node):
 
     def _guarded(self, work) -> None:
         self._failsafe.run(work)  # a bug in the core: logged once per type, counted; go on
+        if self.backend.held_closures and (
+            time.monotonic() - self._flushed_at >= self._flush_period
+        ):
+            self._flush()
         self.status.check()
 
     # --- input ----------------------------------------------------------------------------
@@ -232,6 +242,10 @@ class BackendNode(Node):
             self._odom_pub.publish(self._corrected_odometry(msg, corrected))
 
         self._guarded(work)
+
+    def _flush(self) -> None:
+        self._flushed_at = time.monotonic()
+        self._failsafe.run(self.backend.flush)
 
     # --- output ---------------------------------------------------------------------------
     def _path_changed(self) -> None:
@@ -311,6 +325,7 @@ class BackendNode(Node):
         self._markers_due = start + BUILD_SHARE_INV * (time.monotonic() - start)
 
     def finish(self) -> None:
+        self.backend.flush()
         if self._path_dirty:
             self.publish_path()
         self._publish_markers_if_dirty(force=True)

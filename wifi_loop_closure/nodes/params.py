@@ -117,6 +117,16 @@ class RosParams(Section):
         3600.0,
         nodes=(BACKEND,),
     )
+    backend_flush_period_s: float = param(
+        0.5,
+        "The backend node hands iSAM2 a closure at once, unless its last update was less "
+        "than this long ago (a backlog: closures then wait together for the next one), and "
+        "what waits for the core's next update (backend.update_every_keyframes) at least "
+        "this often: a closure reaches map->odom within this time (s).",
+        0.01,
+        3600.0,
+        nodes=(BACKEND,),
+    )
     tf_future_dating_s: float = param(
         0.2,
         "map->odom is stamped this far after the node clock's now, so that lookups of the"
