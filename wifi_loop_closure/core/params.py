@@ -592,7 +592,7 @@ class RelocalisationParams(Section):
     min_travel_m: float = param(
         12.0,
         "The matched keyframes of the session's track must stand for this much odometry "
-        "path (m; each for half the way to its neighbours, at most inlier_m per side) "
+        "path (m; each for half the way to its neighbours, a gap counting at most inlier_m) "
         "before they can place the session.",
         0.0,
         10000.0,

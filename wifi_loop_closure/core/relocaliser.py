@@ -21,7 +21,7 @@ in several look-alike places:
   - at least `min_inliers` keyframes match, standing for `min_inlier_fraction` of the path
     of those with candidates,
   - the matched keyframes stand for `min_travel_m` of odometry path (each for half the way
-    to its neighbours, at most `inlier_m` per side) and have some spread,
+    to its neighbours, a gap counting at most `inlier_m`) and have some spread,
   - the latest keyframe is one of them, and their mean similarity reaches
     `verification.min_mean_match_similarity`,
   - the mean residual is below `max_mean_residual_m`,
@@ -255,7 +255,7 @@ class Relocaliser:
         if not len(angles):
             return None
         # a keyframe supports a placement with the path it stands for (half the way to each
-        # neighbour, at most inlier_m): keyframes of a robot standing still would otherwise
+        # neighbour, a gap counting at most inlier_m): keyframes of a robot standing still would otherwise
         # back any placement turned about where it stands, and one after a gap in the
         # scans would outweigh all others
         idx = np.asarray(with_cand)
