@@ -255,9 +255,9 @@ class Relocaliser:
         if not len(angles):
             return None
         # a keyframe supports a placement with the path it stands for (half the way to each
-        # neighbour, a gap counting at most inlier_m): keyframes of a robot standing still would otherwise
-        # back any placement turned about where it stands, and one after a gap in the
-        # scans would outweigh all others
+        # neighbour, a gap counting at most inlier_m): keyframes of a robot standing still
+        # would otherwise back any placement turned about where it stands, and one after a
+        # gap in the scans would outweigh all others
         idx = np.asarray(with_cand)
         lo, hi = np.maximum(idx - 1, track.start), np.minimum(idx + 1, track.stop - 1)
         cap = p.inlier_m
