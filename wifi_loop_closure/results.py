@@ -29,7 +29,7 @@ from wifi_loop_closure.eval.ground_truth import interpolate_poses
 from wifi_loop_closure.eval.loop_metrics import (
     LoopEvaluation,
     evaluate_keyframe_closures,
-    revisit_pairs,
+    revisit_pair_blocks,
 )
 from wifi_loop_closure.eval.trajectory_metrics import aligned_position_errors, evaluate_trajectories
 from wifi_loop_closure.pipeline import PipelineResult
@@ -185,6 +185,19 @@ def ground_truth_in_odometry_frame(gt_kf: np.ndarray, odom: np.ndarray) -> np.nd
     return np.column_stack([xy, gt_kf[:, 2] + rot])
 
 
+def revisit_cells(
+    gt_xy: np.ndarray, travelled_m: np.ndarray, radius_m: float, min_travel_m: float, step: int
+) -> np.ndarray:
+    """The ground-truth revisit pairs in the similarity matrix's (every `step`th keyframe)
+    cells, each cell once and at most plots.MAX_REVISIT_DOTS per block of pairs (the plot
+    thins them anyway): all pairs at once grow with the square of the revisits."""
+    cells = []
+    for pairs in revisit_pair_blocks(gt_xy, travelled_m, radius_m, min_travel_m):
+        c = np.unique(pairs // step, axis=0)
+        cells.append(c[np.linspace(0, len(c) - 1, min(len(c), plots.MAX_REVISIT_DOTS)).astype(int)])
+    return np.concatenate(cells).astype(float) if cells else np.zeros((0, 2))
+
+
 def write_plots(
     out: Path,
     result: PipelineResult,
@@ -230,14 +243,12 @@ def write_plots(
         note = f" (every {step}th keyframe)" if step > 1 else ""
         revisits = None
         if has_gt:
-            revisits = (
-                revisit_pairs(
-                    gt_kf[:, :2],
-                    np.array([k.travelled_distance_m for k in kfs]),
-                    cfg["evaluation.revisit_radius_m"],
-                    cfg["detection.min_accumulated_distance_m"],
-                )
-                / step
+            revisits = revisit_cells(
+                gt_kf[:, :2],
+                np.array([k.travelled_distance_m for k in kfs]),
+                cfg["evaluation.revisit_radius_m"],
+                cfg["detection.min_accumulated_distance_m"],
+                step,
             )
         paths.append(
             plots.plot_similarity_matrix(

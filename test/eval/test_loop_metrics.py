@@ -12,6 +12,8 @@ from wifi_loop_closure.eval.loop_metrics import (
     evaluate_loop_closures,
     relative_pose_errors,
     revisit_keyframes,
+    revisit_pair_blocks,
+    revisit_pairs,
 )
 
 
@@ -136,3 +138,18 @@ def test_true_needs_position_and_yaw():
         max_yaw_error_deg=11.0,
     )
     assert loose.is_true.all()
+
+
+def test_revisit_pairs_in_blocks_are_all_the_pairs_once():
+    # laps of a 20 m circle, a keyframe per 0.5 m, a gap without ground truth and a repeat
+    t = np.arange(600) * 0.5
+    xy = (
+        np.column_stack([np.cos(t / 20 * 2 * np.pi), np.sin(t / 20 * 2 * np.pi)]) * 20 / (2 * np.pi)
+    )
+    xy[100:110] = np.nan
+    xy[300] = xy[200]
+    whole = {tuple(p) for p in revisit_pairs(xy, t, 1.0, 5.0).tolist()}
+    blocks = np.concatenate(list(revisit_pair_blocks(xy, t, 1.0, 5.0, rows=37)))
+    assert len(whole) > 1000 and len(blocks) == len(whole)
+    assert {tuple(p) for p in blocks.tolist()} == whole
+    assert np.all(blocks[:, 0] < blocks[:, 1])

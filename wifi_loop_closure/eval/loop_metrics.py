@@ -17,7 +17,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,6 +107,34 @@ def revisit_pairs(
     return np.column_stack([early[far], late[far]]).astype(np.int64)
 
 
+def revisit_pair_blocks(
+    gt_xy: np.ndarray,
+    travelled_m: np.ndarray,
+    radius_m: float = EvaluationParams.revisit_radius_m,
+    min_accumulated_distance_m: float = DetectionParams.min_accumulated_distance_m,
+    rows: int = 1024,
+) -> Iterator[np.ndarray]:
+    """The pairs of `revisit_pairs`, in blocks of `rows` later keyframes: memory is one
+    block's pairs, while all of them at once grow with the square of the revisits (472k
+    pairs on a simulated 2 h session, 1.9M at 4 h)."""
+    gt_xy = np.asarray(gt_xy, dtype=float).reshape(-1, 2)
+    travelled_m = np.asarray(travelled_m, dtype=float)
+    valid = np.flatnonzero(np.isfinite(gt_xy).all(axis=1))
+    if len(valid) < 2:
+        return
+    pts = gt_xy[valid]
+    tree = cKDTree(pts)
+    for a in range(0, len(valid), rows):
+        near = cKDTree(pts[a : a + rows]).sparse_distance_matrix(
+            tree, radius_m, output_type="ndarray"
+        )
+        later, earlier = near["i"] + a, near["j"]
+        keep = earlier < later  # each pair once, from the block of its later keyframe
+        early, late = valid[earlier[keep]], valid[later[keep]]
+        far = travelled_m[late] - travelled_m[early] >= min_accumulated_distance_m
+        yield np.column_stack([early[far], late[far]]).astype(np.int64)
+
+
 def revisit_keyframes(
     gt_xy: np.ndarray,
     travelled_m: np.ndarray,
@@ -116,7 +144,8 @@ def revisit_keyframes(
     """Bool per keyframe (in travel order): within `radius_m` of an earlier keyframe that is
     at least `min_accumulated_distance_m` of travel behind. NaN positions are never revisits."""
     out = np.zeros(len(np.asarray(gt_xy).reshape(-1, 2)), dtype=bool)
-    out[revisit_pairs(gt_xy, travelled_m, radius_m, min_accumulated_distance_m)[:, 1]] = True
+    for pairs in revisit_pair_blocks(gt_xy, travelled_m, radius_m, min_accumulated_distance_m):
+        out[pairs[:, 1]] = True
     return out
 
 
