@@ -11,15 +11,20 @@ itself grows at the same rate in both halves (the map: keyframes, fingerprints, 
 while a leak or a super-linear structure grows faster in the second.
 
 A replay that outruns the nodes loses messages (counted by the nodes as sequence gaps); the
-figure reports how many keyframes the backend got of those the session has.
+figure reports how many keyframes the backend got of those the session has. The long session
+is simulated with odometry at `--odom-rate-hz` (5 Hz by default, a quarter of the simulator's
+20 Hz): the nodes' cost per odometry message, not the map, is what outran them at 20x on a
+loaded machine, and a keyframe needs only the poses around its scan. The growth is also given
+per simulated hour (MB per 1 000 keyframes of that hour).
 
-    python bench/bench_live_memory.py [--smoke] [--hours 1] [--rate 20]
+    python bench/bench_live_memory.py [--smoke] [--hours 8] [--rate 20] [--odom-rate-hz 5]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -60,7 +65,15 @@ def _at(samples: list[dict], node: str, frac: float) -> float | None:
     return None
 
 
-def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
+def _growth_by_hour(samples: list[dict], node: str, hours: float) -> list[float | None]:
+    """MB per 1 000 keyframes within each simulated hour (by the keyframes' share)."""
+    n = max(1, math.ceil(hours))
+    return [_growth(samples, node, h / hours, min(1.0, (h + 1) / hours)) for h in range(n)]
+
+
+def run(
+    duration_s: float, rate: float, domain: int, timeout_s: float, odom_rate_hz: float = 5.0
+) -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -81,7 +94,8 @@ def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
         bag = Path(tmp) / "session"
         subprocess.run(
             [sys.executable, "-m", "wifi_loop_closure.cli.main", "simulate", "--out", tmp]
-            + ["--name", bag.name, "--duration-s", str(duration_s), "--quiet"],
+            + ["--name", bag.name, "--duration-s", str(duration_s), "--quiet"]
+            + ["--odom-rate-hz", str(odom_rate_hz)],
             check=True,
             stdout=subprocess.DEVNULL,
             timeout=timeout_s,
@@ -171,6 +185,7 @@ def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
     row: dict = {
         "duration_s": duration_s,
         "rate": rate,
+        "odom_rate_hz": odom_rate_hz,
         "wall_s": samples[-1]["t_s"] if samples else None,
         "keyframes": samples[-1]["keyframes"] if samples else 0,
         "loop_closures": samples[-1]["loops"] if samples else 0,
@@ -188,6 +203,7 @@ def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
         row[f"{node}_mb_per_1000_keyframes"] = {
             "first_half": _growth(samples, node, 0.05, 0.5),
             "second_half": _growth(samples, node, 0.5, 1.0),
+            "by_hour": _growth_by_hour(samples, node, duration_s / 3600.0),
         }
     return {"row": row, "samples": samples}
 
@@ -195,8 +211,9 @@ def run(duration_s: float, rate: float, domain: int, timeout_s: float) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--smoke", action="store_true", help="five simulated minutes")
-    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--hours", type=float, default=8.0)
     ap.add_argument("--rate", type=float, default=20.0, help="replay speed factor")
+    ap.add_argument("--odom-rate-hz", type=float, default=5.0, help="the simulated odometry's rate")
     ap.add_argument("--timeout-s", type=float, default=3600.0)
     ap.add_argument(
         "--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 1 + os.getpid() % 100))
@@ -204,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="JSON folder (bench/results)")
     args = ap.parse_args(argv)
     duration = 300.0 if args.smoke else 3600.0 * args.hours
-    res = run(duration, args.rate, args.domain_id, args.timeout_s)
+    res = run(duration, args.rate, args.domain_id, args.timeout_s, args.odom_rate_hz)
     r = res["row"]
     wl.print_table(
         f"Figure 7: live nodes' RSS over a {duration / 3600:.2f} h session replayed at "
@@ -222,6 +239,9 @@ def main(argv: list[str] | None = None) -> int:
             for node in ("loop", "backend")
         ],
     )
+    for node in ("loop", "backend"):
+        by_hour = r[f"{node}_mb_per_1000_keyframes"]["by_hour"]
+        print(f"{node}: MB per 1 000 keyframes by hour: " + ", ".join(wl.fmt(g) for g in by_hour))
     res.update(figure=7, name=NAME, smoke=args.smoke)
     print(f"wrote {wl.write_json(NAME, res, args.out)}")
     return 0 if r["keyframes"] > 0 and all(c == 0 for c in r["exit_codes"].values()) else 1

@@ -45,7 +45,7 @@ TIMEOUT_S = {
     "live": 300,
     "memory": 600,
     "long_session": 5400,
-    "live_memory": 1800,
+    "live_memory": 3600,  # 8 simulated hours at 20x: ~25 min
     "real_data": 3600,
     "maps": 600,
     "relocalisation": 3600,

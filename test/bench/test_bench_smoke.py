@@ -231,6 +231,7 @@ def test_live_memory_smoke(tmp_path):
     assert r["exit_codes"] == {"loop": 0, "backend": 0}
     assert r["keyframes"] > 100 and r["backend_rss_mb"]["end"] > 50
     assert len(d["samples"]) >= 5  # RSS sampled over the replay, once a second
+    assert len(r["backend_mb_per_1000_keyframes"]["by_hour"]) == 1  # one (partial) hour
     sys.path.insert(0, str(BENCH))
     import run_all
 
