@@ -11,6 +11,12 @@ pose plus noise (0.2 m, 0.01 rad) with a covariance like the verifier's. Each
 backend.loop_extra_iterations) is timed; statistics are over keyframes / closures whose
 `to` id is within +-10 % of each map size.
 
+With backend.update_every_keyframes > 1 most calls only queue their factor and one call in N
+runs iSAM2 for all of them, so the per-call medians no longer say what iSAM2 costs. Two
+figures do: the cost per keyframe amortised (every call's time in the window over its
+keyframes) and the batch updates that carry a loop closure (the time from a closure to the
+map that contains it is bounded by that update, once it is due).
+
     python bench/bench_backend.py [--smoke] [--sizes 1000 10000]
 """
 
@@ -100,8 +106,10 @@ class _CountingISAM2:
         self._isam = isam
         self.reeliminated = 0
         self.relinearized = 0
+        self.updates = 0  # calls of update(), never reset: tells a queued call from one that ran
 
     def update(self, *args):
+        self.updates += 1
         r = self._isam.update(*args)
         self.reeliminated += r.getVariablesReeliminated()
         self.relinearized += r.getVariablesRelinearized()
@@ -133,6 +141,8 @@ def run(sizes: Sequence[int], sim_duration_s: float, overrides: dict | None = No
     n = int(max(sizes) * 1.1) + 1
     kf_t: list[tuple[int, float]] = []
     lc_t: list[tuple[int, float]] = []
+    batch_t: list[tuple[int, float]] = []  # calls that ran iSAM2 with a closure in what it applied
+    closure_waiting = False
     statuses: dict[str, int] = {}
     pending: list[tuple[int, LoopClosure]] = []  # (due keyframe id, closure)
     stamps: dict[int, float] = {}
@@ -141,25 +151,39 @@ def run(sizes: Sequence[int], sim_duration_s: float, overrides: dict | None = No
     for kf, _gt in stream.keyframes(n):
         stamps[kf.id] = kf.stamp
         t = time.perf_counter()
+        before = counting.updates
         backend.add_keyframe(kf)
-        kf_t.append((kf.id, time.perf_counter() - t))
-        kf_work.append((kf.id, *counting.take()))
+        dt = time.perf_counter() - t
+        kf_t.append((kf.id, dt))
+        work = counting.take()
+        kf_work.append((kf.id, *work))
+        if closure_waiting and counting.updates > before:
+            batch_t.append((kf.id, dt))
+            lc_work.append((kf.id, *work))  # the closures' work is done in this batch
+            closure_waiting = False
         lc = lcs.closure(kf.id, stamps)
         if lc is not None:
             pending.append((kf.id + DELAY_KEYFRAMES, lc))
         while pending and pending[0][0] <= kf.id:
             _, lc = pending.pop(0)
             t = time.perf_counter()
+            before = counting.updates
             st = backend.add_loop_closure(lc)
-            lc_t.append((lc.to_id, time.perf_counter() - t))
-            lc_work.append((lc.to_id, *counting.take()))
+            dt = time.perf_counter() - t
+            lc_t.append((lc.to_id, dt))
             statuses[st] = statuses.get(st, 0) + 1
+            if counting.updates > before:
+                batch_t.append((kf.id, dt))
+                lc_work.append((lc.to_id, *counting.take()))
+            else:
+                closure_waiting = True
     wall = time.perf_counter() - started
     points = []
     for size in sizes:
         lo, hi = 0.9 * size, 1.1 * size
         kt = [d for i, d in kf_t if lo <= i < hi]
         lt = [d for i, d in lc_t if lo <= i < hi]
+        bt = [d for i, d in batch_t if lo <= i < hi]
         kw = np.array([w[1:] for w in kf_work if lo <= w[0] < hi]).reshape(-1, 2)
         lw = np.array([w[1:] for w in lc_work if lo <= w[0] < hi]).reshape(-1, 2)
         points.append(
@@ -167,6 +191,8 @@ def run(sizes: Sequence[int], sim_duration_s: float, overrides: dict | None = No
                 "map_size": size,
                 "odometry_update": wl.stats_ms(kt),
                 "loop_update": wl.stats_ms(lt),
+                "per_keyframe_ms": 1e3 * (sum(kt) + sum(lt)) / len(kt) if kt else None,
+                "loop_batch_update": wl.stats_ms(bt),
                 "window_ids": [int(lo), int(hi)],
                 "odometry_reeliminated_median": _median(kw[:, 0]),
                 "odometry_relinearized_mean": float(kw[:, 1].mean()) if len(kw) else None,
@@ -182,6 +208,7 @@ def run(sizes: Sequence[int], sim_duration_s: float, overrides: dict | None = No
             "sim_duration_s": sim_duration_s,
             "keyframes": n,
             "loop_extra_iterations": cfg["backend.loop_extra_iterations"],
+            "update_every_keyframes": cfg["backend.update_every_keyframes"],
             "robust_kernel": cfg["backend.robust_kernel"],
             "relinearize_threshold": cfg["backend.relinearize_threshold"],
             "relinearize_skip": cfg["backend.relinearize_skip"],
@@ -206,6 +233,8 @@ def report(res: dict) -> None:
             p["loop_update"]["n"],
             p["loop_update"]["median_ms"],
             p["loop_update"]["p95_ms"],
+            p["per_keyframe_ms"],
+            p["loop_batch_update"]["median_ms"],
             p["loop_reeliminated_median"],
             p["loop_relinearized_median"],
         ]
@@ -222,12 +251,22 @@ def report(res: dict) -> None:
             "n loop",
             "loop med",
             "loop p95",
+            "per kf",
+            "loop batch",
             "loop re-elim",
             "loop relin",
         ],
         rows,
     )
-    print("(re-elim / relin: variables iSAM2 re-eliminated / relinearised per closure, median)")
+    print(
+        "(re-elim / relin: variables iSAM2 re-eliminated / relinearised per update carrying a "
+        "closure, median)"
+    )
+    print(
+        "(per kf: every call's time over the keyframes, amortised; loop batch: median of the "
+        f"iSAM2 updates that carry a closure, one per {res['config']['update_every_keyframes']} "
+        "keyframes at most)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -49,6 +49,8 @@ def test_backend_smoke(tmp_path):
     assert d["closures"] > 0 and d["closure_status"].get("added", 0) == d["closures"]
     assert d["points"][-1]["loop_update"]["n"] > 0
     assert d["points"][-1]["odometry_update"]["n"] > 0
+    assert d["points"][-1]["per_keyframe_ms"] > 0
+    assert d["points"][-1]["loop_batch_update"]["n"] > 0  # closures reach iSAM2 in a batch
 
 
 def test_offline_smoke(tmp_path):
@@ -101,8 +103,10 @@ def test_run_all_summary(tmp_path):
         "points": [
             {
                 "map_size": 10000,
-                "odometry_update": {"median_ms": 0.6, "p95_ms": 1.0},
-                "loop_update": {"median_ms": 5.0, "p95_ms": 9.0},
+                "odometry_update": {"median_ms": 0.1, "p95_ms": 1.0},
+                "loop_update": {"median_ms": 0.1, "p95_ms": 0.2},
+                "per_keyframe_ms": 0.6,
+                "loop_batch_update": {"median_ms": 5.0, "p95_ms": 9.0},
             }
         ]
     }
@@ -116,7 +120,10 @@ def test_run_all_summary(tmp_path):
     for r in rows:  # issue 14 §5: one entry per figure, {name, goal, measured, unit, met}
         assert {"name", "goal", "measured", "unit", "met"} <= set(r), r
     assert len({r["name"] for r in rows}) == len(rows)
-    assert {r["name"]: r["met"] for r in rows}["isam2_loop_update_10k_median"] is True
+    met = {r["name"]: r["met"] for r in rows}
+    # the amortised cost, not the per-call median (a queued call costs nothing)
+    assert met["isam2_per_keyframe_10k_mean"] is False
+    assert met["isam2_loop_batch_update_10k_median"] is True
     verdict = {r["goal"]: r["met"] for r in rows if r["goal"] != "-" and r["figure"] in (1, 2, 3)}
     assert verdict == {
         "<= 2 ms": True,
