@@ -21,8 +21,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -64,8 +62,7 @@ def diagnose_session(s: rd.Session) -> dict:
 
 def funnel_session(s: rd.Session) -> dict:
     from wifi_loop_closure import pipeline, results
-    from wifi_loop_closure.core.similarity import SimilarityModel
-    from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel
+    from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel_of_run
 
     cfg = rd.default_config()
     trace = DetectorTrace()
@@ -76,22 +73,7 @@ def funnel_session(s: rd.Session) -> dict:
     row: dict = {"dataset": s.dataset, "session": s.label, "stages": {}}
     if ev is None:
         return row
-    model = SimilarityModel(cfg.section("similarity"))
-    fps = [k.fingerprint for k in result.keyframes]
-    counts = funnel(
-        trace,
-        lambda i, j: float(model.pair(fps[i], fps[j])),
-        gt_kf,
-        np.array([k.travelled_distance_m for k in result.keyframes]),
-        result.closures,
-        ev.is_true,
-        cfg["verification.window_size"],
-        cfg["evaluation.revisit_radius_m"],
-        cfg["detection.min_accumulated_distance_m"],
-        cfg["evaluation.max_position_error_m"],
-        cfg["evaluation.max_yaw_error_deg"],
-        cfg["verification.nms_radius_keyframes"],
-    )
+    counts = funnel_of_run(trace, result.keyframes, result.closures, ev.is_true, gt_kf, cfg)
     row["stages"] = dict(counts)
     return row
 

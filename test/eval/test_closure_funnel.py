@@ -4,12 +4,9 @@ verification rejects everything loses its revisits there, not elsewhere)."""
 
 from __future__ import annotations
 
-import numpy as np
-
 from wifi_loop_closure import pipeline, results
-from wifi_loop_closure.core.similarity import SimilarityModel
 from wifi_loop_closure.dataloaders.simulation import SimulationLoader
-from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel
+from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel_of_run
 from wifi_loop_closure.params import Config
 from wifi_loop_closure.sim.config import SimConfig
 
@@ -21,22 +18,7 @@ def _funnel(cfg: Config):
     trace.finish()
     gt = results.ground_truth_at_keyframes(result)
     summary, ev = results.evaluate(result, gt)
-    model = SimilarityModel(cfg.section("similarity"))
-    fps = [k.fingerprint for k in result.keyframes]
-    counts = funnel(
-        trace,
-        lambda i, j: float(model.pair(fps[i], fps[j])),
-        gt,
-        np.array([k.travelled_distance_m for k in result.keyframes]),
-        result.closures,
-        ev.is_true,
-        cfg["verification.window_size"],
-        cfg["evaluation.revisit_radius_m"],
-        cfg["detection.min_accumulated_distance_m"],
-        cfg["evaluation.max_position_error_m"],
-        cfg["evaluation.max_yaw_error_deg"],
-        cfg["verification.nms_radius_keyframes"],
-    )
+    counts = funnel_of_run(trace, result.keyframes, result.closures, ev.is_true, gt, cfg)
     return summary, trace, counts
 
 

@@ -28,15 +28,17 @@ it selects, every verification's outcome, and the threshold in force at each key
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from wifi_loop_closure.core import verification as ver
 from wifi_loop_closure.core.detector import LoopClosureDetector
-from wifi_loop_closure.core.types import LoopClosure
+from wifi_loop_closure.core.similarity import SimilarityModel
+from wifi_loop_closure.core.types import Keyframe, LoopClosure
 from wifi_loop_closure.eval.loop_metrics import relative_pose_errors, revisit_pairs
+from wifi_loop_closure.params import Config
 
 STAGES = (
     "covered",
@@ -186,3 +188,30 @@ def funnel(
                     best = s
         out[best] += 1
     return out
+
+
+def funnel_of_run(
+    trace: DetectorTrace,
+    keyframes: Sequence[Keyframe],
+    published: list[LoopClosure],
+    is_true: np.ndarray,
+    gt: np.ndarray,
+    cfg: Config,
+) -> Counter[str]:
+    """`funnel` of one traced run, with the run's own similarity and parameters."""
+    model = SimilarityModel(cfg.section("similarity"))
+    fps = [k.fingerprint for k in keyframes]
+    return funnel(
+        trace,
+        lambda i, j: float(model.pair(fps[i], fps[j])),
+        gt,
+        np.array([k.travelled_distance_m for k in keyframes]),
+        published,
+        is_true,
+        cfg["verification.window_size"],
+        cfg["evaluation.revisit_radius_m"],
+        cfg["detection.min_accumulated_distance_m"],
+        cfg["evaluation.max_position_error_m"],
+        cfg["evaluation.max_yaw_error_deg"],
+        cfg["verification.nms_radius_keyframes"],
+    )
