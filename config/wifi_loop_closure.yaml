@@ -50,6 +50,9 @@
       max_fb_yaw_rad: 0.2
       cov_floor_xy_m: 0.1
       cov_spacing_factor: 0.41
+      cov_spacing_mode: isotropic
+      cov_slide_spread_factor: 0.0
+      spacing_per_place: false
       max_yaw_sigma_rad: 0.087
       yaw_budget_rad: 0.0
       cov_floor_yaw_rad: 0.01

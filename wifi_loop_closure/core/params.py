@@ -514,6 +514,31 @@ class VerificationParams(Section):
         0.0,
         10.0,
     )
+    cov_spacing_mode: str = param(
+        "isotropic",
+        "How the keyframe-spacing term (cov_spacing_factor) enters a closure's covariance. "
+        "isotropic: added to x and y alike. along_track: as a slide of every match along "
+        "the other pass's track (the fit redone with the matches moved along the path): "
+        "along the path on a straight window, and on a turning window also as the yaw it "
+        "turns the fit by (its lever arm), which the residuals cannot show.",
+        choices=("isotropic", "along_track"),
+    )
+    cov_slide_spread_factor: float = param(
+        0.0,
+        "If > 0, add to a closure's covariance a slide of every match along the other "
+        "pass's track (as cov_spacing_mode along_track) with a standard deviation of this "
+        "times the matches' k-best spread (the weighted rms distance of each pair's k most "
+        "similar keyframes from their mean): where the similarity is flat along the path, "
+        "the match can lie anywhere over that stretch. 0: off.",
+        0.0,
+        10.0,
+    )
+    spacing_per_place: bool = param(
+        False,
+        "Keyframe spacing for the covariance as the path per place (steps shorter than a "
+        "tenth of the mean step, a robot standing still, are one place) instead of the "
+        "median odometry step, which a window with a stop drives to 0.",
+    )
     max_yaw_sigma_rad: float = param(
         0.087,
         "Reject a closure whose yaw standard deviation (its covariance, from the fit's "

@@ -82,6 +82,9 @@ class Verification:
     fit: RigidFit | None = None
     matched_pairs: int = 0
     mean_residual_m: float = math.nan
+    # (d closure / d shift of every match along the other track per m (3,), the kept
+    # pairs' rms k-best spread (m), the place spacing (m)) of an accepted fit
+    along_track: tuple[np.ndarray, float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,8 @@ class _Alignment:
     q: np.ndarray | None = None  # kept correspondences (other window's odometry positions)
     p: np.ndarray | None = None  # kept nodes of this window
     wn: np.ndarray | None = None  # normalised weights of the kept pairs
+    arc: np.ndarray | None = None  # path length along the other window's track at q (m)
+    spread: np.ndarray | None = None  # per kept pair: rms distance of its k matches from q
     m: int = 0
     mean_res: float = math.nan
 
@@ -118,6 +123,9 @@ class SequenceVerifier:
         self.floor_xy = p.cov_floor_xy_m
         self.floor_yaw = p.cov_floor_yaw_rad
         self.spacing_factor = p.cov_spacing_factor
+        self.spacing_along_track = p.cov_spacing_mode == "along_track"
+        self.spacing_per_place = p.spacing_per_place
+        self.slide_spread_factor = p.cov_slide_spread_factor
         self.max_yaw_sigma = p.max_yaw_sigma_rad
         self.yaw_budget = p.yaw_budget_rad
         self.min_overlap_m = p.min_overlap_m
@@ -182,17 +190,19 @@ class SequenceVerifier:
         # a passed alignment carries all of them
         assert fwd.fit is not None and fwd.q is not None and fwd.p is not None
         assert fwd.wn is not None
+        along = self._along_track(keyframes[i], keyframes[j], fwd, pi, pj)
         closure = self._closure(
             keyframes[i],
             keyframes[j],
             fwd.fit,
             fwd.q,
             fwd.p,
-            fwd.wn,
+            _per_place(fwd.p, fwd.wn) if self.spacing_per_place else fwd.wn,
             similarity,
             fwd.m,
             fwd.mean_res,
-            _spacing(pi, pj),
+            along[2] if self.spacing_per_place else along[3],
+            along,
         )
         # the yaw check needs only the forward fit, and fails more often than the
         # forward-backward check that would need a second alignment: it goes first
@@ -215,7 +225,7 @@ class SequenceVerifier:
                     matched_pairs=fwd.m,
                     mean_residual_m=fwd.mean_res,
                 )
-        return Verification(True, "", closure, fwd.fit, fwd.m, fwd.mean_res)
+        return Verification(True, "", closure, fwd.fit, fwd.m, fwd.mean_res, along)
 
     def _align(self, sims: np.ndarray, dst_xy: np.ndarray, src_xy: np.ndarray) -> _Alignment:
         """Rows of `sims` are the nodes at `dst_xy`; each gets the similarity-weighted mean of
@@ -234,6 +244,10 @@ class SequenceVerifier:
         p = dst_xy[has]
         if float(w.mean()) < self.min_mean_match_sim:
             return _Alignment(WEAK_MATCHES, m=m)
+        arc_src = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(src_xy, axis=0).T))])
+        tan = (s_top[has] * arc_src[top[has]]).sum(axis=1) / s_sum[has]  # arc position of q
+        off = src_xy[top[has]] - q[:, None, :]
+        spr = np.sqrt((s_top[has] * (off**2).sum(axis=2)).sum(axis=1) / s_sum[has])
         fit = fit_rigid_2d_unchecked(q, p, w)
         if self.inlier_residual > 0:
             # drop the worst pair and refit while it is off by more than the limit: one at a
@@ -242,7 +256,7 @@ class SequenceVerifier:
                 if len(q) - 1 < min_pairs:
                     return _Alignment(TOO_FEW_PAIRS, fit=fit, m=len(q) - 1)
                 keep = np.arange(len(q)) != int(np.argmax(fit.residuals))
-                q, p, w = q[keep], p[keep], w[keep]
+                q, p, w, tan, spr = q[keep], p[keep], w[keep], tan[keep], spr[keep]
                 fit = fit_rigid_2d_unchecked(q, p, w)
         m = len(q)
         if min_path > 0 and _path_length(p) < min_path:
@@ -254,7 +268,7 @@ class SequenceVerifier:
         mean_res = float(fit.residuals.mean())
         if not mean_res < self.max_residual:
             return _Alignment(RESIDUAL, fit=fit, m=m, mean_res=mean_res)
-        return _Alignment("", fit, q, p, wn, m, mean_res)
+        return _Alignment("", fit, q, p, wn, tan, spr, m, mean_res)
 
     def _overlap_needed(self, track: np.ndarray) -> tuple[int, float]:
         """(pairs, path length in m) the kept pairs of a window with this track must reach.
@@ -271,6 +285,42 @@ class SequenceVerifier:
         spacing = window_path / (len(track) - 1)
         pairs = math.ceil(path / spacing) + 1 if spacing > 0 else self.min_pairs
         return int(min(self.min_pairs, max(self.min_overlap_pairs, pairs))), path
+
+    def _along_track(
+        self, kf_i: Keyframe, kf_j: Keyframe, fwd: _Alignment, pi: np.ndarray, pj: np.ndarray
+    ) -> tuple[np.ndarray, float, float, float]:
+        """How the closure moves when every match slides along window j's track, and by how
+        much the matches may have slid.
+
+        (1) d(dx, dy, dyaw)/ds: every correspondence q moved s metres of path along window
+        j's track (a stop has no length, so standing still moves nothing), the fit redone
+        (central difference, s = +-0.25 m). On a straight window that is a shift along the
+        path; where the track turns, the shifted matches also turn the fit: the lever arm
+        of a match a few metres further on, which the residuals cannot show because it is
+        common to all pairs.
+        (2) the kept pairs' weighted rms distance of their k best matches from q: how far
+        apart along the track scans still look alike (a flat similarity profile spreads them).
+        (3) the place spacing of the two windows (`_place_spacing`)."""
+        assert fwd.q is not None and fwd.p is not None and fwd.wn is not None
+        assert fwd.arc is not None and fwd.spread is not None
+        inv_i = tuple(float(v) for v in inverse(kf_i.pose.as_array()))
+        pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
+        h = 0.25
+        rel = []
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pj, axis=0).T))])
+        here = np.column_stack(
+            [np.interp(fwd.arc, arc, pj[:, 0]), np.interp(fwd.arc, arc, pj[:, 1])]
+        )
+        for sgn in (1.0, -1.0):
+            a = fwd.arc + sgn * h
+            there = np.column_stack([np.interp(a, arc, pj[:, 0]), np.interp(a, arc, pj[:, 1])])
+            f = fit_rigid_2d_unchecked(fwd.q + there - here, fwd.p, fwd.wn)
+            t = (float(f.translation[0]), float(f.translation[1]), f.angle)
+            rel.append(np.array(_compose(inv_i, _compose(t, pose_j))))
+        d = rel[0] - rel[1]
+        d[2] = wrap_angle(d[2])
+        spread = math.sqrt(float(fwd.wn @ fwd.spread**2))
+        return d / (2 * h), spread, _place_spacing(pi, pj), _spacing(pi, pj)
 
     def _consistent(self, fwd: _Alignment, bwd: _Alignment) -> bool:
         """T_ij o T_ji ~= identity on window i's matched track."""
@@ -294,6 +344,7 @@ class SequenceVerifier:
         m: int,
         mean_res: float,
         spacing_m: float,
+        along: tuple[np.ndarray, float, float, float] | None = None,
     ) -> LoopClosure:
         inv_i = tuple(float(v) for v in inverse(kf_i.pose.as_array()))
         pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
@@ -316,6 +367,8 @@ class SequenceVerifier:
             lambda v: relative(v[0], v[1:]),
             np.array([theta0, c0[0], c0[1]]),
             spacing_m,
+            None if along is None else along[0],
+            0.0 if along is None else along[1],
         )
         return LoopClosure(
             from_id=kf_i.id,
@@ -340,6 +393,8 @@ class SequenceVerifier:
         f: Callable[[np.ndarray], np.ndarray],
         x0: np.ndarray,
         spacing_m: float,
+        slide: np.ndarray | None = None,
+        slide_spread: float = 0.0,
     ) -> np.ndarray:
         """Residual variance propagated through the fit and the pose composition.
 
@@ -374,7 +429,13 @@ class SequenceVerifier:
             d[2] = wrap_angle(d[2])
             jac[:, col] = d / (2 * eps)
         cov = jac @ param_cov @ jac.T
-        var_xy = self.floor_xy**2 + (self.spacing_factor * spacing_m) ** 2
+        var_s = (self.spacing_factor * spacing_m) ** 2
+        if slide is not None:
+            var_slide = (self.slide_spread_factor * slide_spread) ** 2
+            if self.spacing_along_track:
+                var_slide, var_s = var_slide + var_s, 0.0
+            cov += var_slide * np.outer(slide, slide)
+        var_xy = self.floor_xy**2 + var_s
         cov += np.diag([var_xy, var_xy, self.floor_yaw**2])
         return 0.5 * (cov + cov.T)
 
@@ -425,6 +486,33 @@ def _direction_disagreement(
 def _path_length(track: np.ndarray) -> float:
     """Length of the polyline through the points of `track` (n, 2), in order (m)."""
     return float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum()) if len(track) > 1 else 0.0
+
+
+def _place_spacing(*tracks: np.ndarray) -> float:
+    """Odometry path per place over the given tracks (m): the path over the steps of at
+    least a tenth of the mean step. Keyframes of a robot standing still are one place (as
+    in relocaliser.placement_covariance); their near-zero steps made the median step, and
+    with it the spacing term, vanish on windows with a stop (IPIN's 30-51 s stops)."""
+    steps = np.concatenate(
+        [np.hypot(*np.diff(t, axis=0).T) for t in tracks if len(t) > 1] or [np.zeros(0)]
+    )
+    if not len(steps):
+        return 0.0
+    moving = steps > 0.1 * float(steps.mean())
+    return float(steps.sum()) / max(int(moving.sum()), 1)
+
+
+def _per_place(track: np.ndarray, wn: np.ndarray) -> np.ndarray:
+    """Normalised weights `wn` of the points of `track` (in order), each point's weight
+    divided among the keyframes of its place (`_place_spacing`'s stops): a robot standing
+    still matches the same place many times over, which are not independent pairs."""
+    if len(track) < 2:
+        return wn
+    steps = np.hypot(*np.diff(track, axis=0).T)
+    place = np.concatenate([[0], np.cumsum(steps > 0.1 * float(steps.mean()))])
+    w: np.ndarray = wn / np.bincount(place)[place]
+    out: np.ndarray = w / w.sum()
+    return out
 
 
 def _spacing(*tracks: np.ndarray) -> float:
