@@ -78,9 +78,10 @@ def test_verification_same_with_cached_rows():
 
 
 def test_window_block_slices_equal_direct_gathers():
-    # One keyframe j's candidates share window j: the detector gathers its rows once over
-    # the span of their windows i; every slice must equal the direct gather, bit for bit,
-    # including windows clipped at the start and a window i outside the block (fallback).
+    # One keyframe j's candidates share window j: the detector gathers its rows once per
+    # stretch of overlapping windows i (here three: 3, 20 and 41-45); every slice must equal
+    # the direct gather, bit for bit, including windows clipped at the start, at window j
+    # (41, 45) and a window i outside every stretch (60: the fallback).
     kfs = random_keyframes(90, seed=7)
     det = LoopClosureDetector()
     for kf in kfs:

@@ -31,6 +31,7 @@ keyframes as earlier sessions; `start_session()` ends the current one.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 
@@ -158,13 +159,17 @@ class _Suppressor:
             rest = [c for c in self.undecided if c is not best and not self._near(c, best)]
             self.suppressed += len(self.undecided) - len(rest) - 1
             self.undecided = rest
-            self.published.append(best)
+            # kept sorted by to_id (after equal ones, as a stable sort of the appended list
+            # would): sorting the whole list per decision cost O(n log n) each on long runs
+            bisect.insort(self.published, best, key=_to_id)
             out.append(best)
             if early:
                 self.eager_published += 1
-        if out:
-            self.published.sort(key=lambda c: c.to_id)
         return out
+
+
+def _to_id(c: LoopClosure) -> int:
+    return c.to_id
 
 
 class LoopClosureDetector:
@@ -520,20 +525,35 @@ class LoopClosureDetector:
         return np.stack([self._row(b)[win_i.start : win_i.stop] for b in win_j], axis=1)
 
     def _window_block(self, ids: np.ndarray) -> Callable[[range, range], np.ndarray]:
-        """`_window_matrix` for the candidates `ids` of one keyframe j: they share window j
-        and their windows i overlap, so the rows of window j are gathered once over the
-        span of all their windows i and each candidate's matrix is a slice of that."""
+        """`_window_matrix` for the candidates `ids` of one keyframe j: they share window j,
+        so the rows of window j are gathered once per stretch of overlapping windows i (the
+        candidates of one revisit) and each candidate's matrix is a slice of its stretch.
+        One block over all of them would span every lap between the oldest candidate and j
+        (the whole map on a long session) to use a few windows of it."""
         half, w = self.verifier.window_size // 2, self.verifier.window_size
-        lo, hi = max(int(ids.min()) - half, 0), int(ids.max()) - half + w
-        cache: dict[range, np.ndarray] = {}
+        spans: list[tuple[int, int]] = []  # disjoint [lo, hi) covering every window i
+        for i in np.unique(ids).tolist():
+            lo, hi = max(i - half, 0), i - half + w
+            if spans and lo <= spans[-1][1]:
+                spans[-1] = (spans[-1][0], max(spans[-1][1], hi))
+            else:
+                spans.append((lo, hi))
+        starts = [lo for lo, _ in spans]
+        cache: dict[tuple[range, int], np.ndarray] = {}
 
         def matrix(win_i: range, win_j: range) -> np.ndarray:
-            stop = min(hi, win_j.start)
-            if not (lo <= win_i.start and win_i.stop <= stop):
+            k = bisect.bisect_right(starts, win_i.start) - 1
+            if k < 0:
                 return self._window_matrix(win_i, win_j)
-            if win_j not in cache:
-                cache[win_j] = self._window_matrix(range(lo, stop), win_j)
-            return cache[win_j][win_i.start - lo : win_i.stop - lo]
+            lo, hi = spans[k]
+            stop = min(hi, win_j.start)
+            if not win_i.stop <= stop:
+                return self._window_matrix(win_i, win_j)
+            key = (win_j, k)
+            block = cache.get(key)
+            if block is None or len(block) < stop - lo:
+                block = cache[key] = self._window_matrix(range(lo, stop), win_j)
+            return block[win_i.start - lo : win_i.stop - lo]
 
         return matrix
 
