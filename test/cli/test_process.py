@@ -209,3 +209,29 @@ def test_all_nan_odometry_names_the_non_finite_poses(tmp_path, capsys):
     err = one_line_error(capsys, "no usable odometry")
     assert "non-finite pose on /odom: 600 messages" in err
     assert err.index("non-finite pose") < err.index("skip_wait_expired")
+
+
+def test_process_releases_the_backend_before_the_outputs(sim_bag, tmp_path, monkeypatch):
+    """iSAM2 is most of a long session's heap: `process` drops it (and hands its pages back)
+    before the evaluation and plots, so they do not add to the peak; the outputs do not
+    need it."""
+    from wifi_loop_closure import memory, results
+
+    seen: dict[str, object] = {}
+    write_outputs, release = results.write_outputs, memory.release_freed_memory
+
+    def outputs(result, out, extra=None):
+        seen["backend"] = result.backend
+        seen["graph"] = result.graph
+        return write_outputs(result, out, extra)
+
+    def released():
+        seen["released"] = True
+        return release()
+
+    monkeypatch.setattr(results, "write_outputs", outputs)
+    monkeypatch.setattr("wifi_loop_closure.cli.process.release_freed_memory", released)
+    assert main(["process", str(sim_bag), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert seen["backend"] is None and seen.get("released")
+    assert seen["graph"] is not None  # graph.g2o is still written from the graph as built
+    assert (tmp_path / "o" / "graph.g2o").stat().st_size > 0

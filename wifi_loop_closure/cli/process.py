@@ -12,6 +12,7 @@ from wifi_loop_closure.cli.config_args import add_config_arguments, config_from_
 from wifi_loop_closure.cli.errors import DAMAGED_INPUT_EXIT_CODE, CliError
 from wifi_loop_closure.cli.sources import add_source_arguments, open_source
 from wifi_loop_closure.core.map_store import MapError, load_map, save_map
+from wifi_loop_closure.memory import release_freed_memory
 
 
 def register(subparsers) -> None:
@@ -88,6 +89,12 @@ def process(source: str, out: Path, args: argparse.Namespace) -> dict:
     if not result.keyframes:
         raise CliError(f"{source}: no keyframes were made: {no_keyframes_reason(result)}")
     damaged = getattr(loader, "damaged", False)
+    # The merged map needs the backend; nothing after it does. iSAM2's Bayes tree is most of
+    # a long session's heap (~250 MB at 4 h): released, and its pages handed back, before the
+    # evaluation and the plots, which would otherwise come on top of it at the peak.
+    wmap = result.merged_map(results.ground_truth_at_keyframes(result)) if save_path else None
+    result.backend = None
+    release_freed_memory()
     summary = results.write_outputs(
         result, out, extra=({"damaged_input": loader.damage_report()} if damaged else None)
     )
@@ -98,8 +105,7 @@ def process(source: str, out: Path, args: argparse.Namespace) -> dict:
             f"{loader.damage_report()}; exit code {DAMAGED_INPUT_EXIT_CODE}",
             file=sys.stderr,
         )
-    if save_path:
-        wmap = result.merged_map(results.ground_truth_at_keyframes(result))
+    if wmap is not None:
         save_map(save_path, wmap)
         left_out = len(result.keyframes) + (len(prior) if prior else 0) - len(wmap)
         note = (
