@@ -100,3 +100,31 @@ def test_under_sim_time_a_held_clock_holds_the_wait(monkeypatch):
             assert kfr.counters["skip_wait_expired"] == 1
         finally:
             node.destroy_node()
+
+
+@pytest.mark.parametrize("with_map", [False, True])
+def test_a_pose_graph_is_kept_only_for_a_map(tmp_path, with_map):
+    """The node's own iSAM2 graph exists to save a map and to relocalise in one; without
+    ros.map_path it would only duplicate the backend node's, growing faster than the
+    keyframes over a long session (figure 7), so none is kept."""
+    params = [Parameter("keyframes.min_spacing_m", value=0.0)]
+    if with_map:
+        params.append(Parameter("ros.map_path", value=str(tmp_path / "map.db")))
+    with ros_context(domain_id(97 if with_map else 98)) as ctx:
+        node = lcn.LoopClosureNode(context=ctx, parameter_overrides=params)
+        try:
+            for n in range(4):
+                fp = conv.ROS.fingerprint(ns_from_stamp(10.75 + 2 * n), READINGS, "t")
+                node._on_fingerprint(fp, None)
+            for k in range(21):
+                node._on_odom(_odom(10.0 + 0.5 * k), None)
+            assert node.keyframer.counters["keyframes_out"] == 4
+            if with_map:
+                assert node.maps.backend is not None
+                assert len(node.maps.backend.pose_graph().poses) == 4
+                assert node.maps.save()[0]
+            else:
+                assert node.maps.backend is None
+                assert node.maps.save() == (False, "no map path: set ros.map_path")
+        finally:
+            node.destroy_node()

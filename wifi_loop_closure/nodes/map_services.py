@@ -9,7 +9,10 @@ logged as one error line and counted (`map_load_failed`); the node runs on witho
 The map needs the fingerprints (here) and the optimised graph (the backend's) together, so
 this node keeps its own `PoseGraphBackend` over the same keyframes and closures as the
 backend node: the same core code on the same input, so both place a new session alike. It is
-also what tells this node that the session relocalised.
+also what tells this node that the session relocalised. Without `ros.map_path` there is no
+map to save or relocalise in, and no such graph is kept: a second iSAM2 beside the backend
+node's was most of this node's memory growth over a long session (its Bayes tree fills in
+faster than the keyframes come).
 
 Services (std_srvs/Trigger), relative to the node (`/loop_closure/save_map` by default):
   ~/save_map  write the map (all sessions that relocalised, one graph) to ros.map_path
@@ -75,11 +78,11 @@ class MapServices:
                 self.counts["map_load_failed"] = 1
         elif self.path:
             log.info(f"map {self.path} does not exist yet: a new map, written by ~/save_map")
-        self.backend = (
-            PoseGraphBackend(cfg.section("backend"))
-            if self.prior is None
-            else PoseGraphBackend.from_map(cfg.section("backend"), self.prior)
-        )
+        self.backend: PoseGraphBackend | None = None
+        if self.prior is not None:
+            self.backend = PoseGraphBackend.from_map(cfg.section("backend"), self.prior)
+        elif self.path:
+            self.backend = PoseGraphBackend(cfg.section("backend"))
         self._seen_relocalisations = 0
         self.relocalisations: list[Relocalisation] = []
         self._pub = node.create_publisher(
@@ -109,9 +112,12 @@ class MapServices:
         return det
 
     def on_keyframe(self, kf: Keyframe) -> None:
-        self.backend.add_keyframe(kf)
+        if self.backend is not None:
+            self.backend.add_keyframe(kf)
 
     def on_closure(self, lc: LoopClosure) -> None:
+        if self.backend is None:
+            return
         self.backend.add_loop_closure(lc)
         new = self.backend.relocalisations[self._seen_relocalisations :]
         self._seen_relocalisations = len(self.backend.relocalisations)
@@ -173,6 +179,7 @@ class MapServices:
             **(self.prior.sources if self.prior else {}),
             **{k.session: "live" for k in kfs[n_prior:]},
         }
+        assert self.backend is not None  # kept whenever there is a map path
         try:
             wmap = build_map(kfs, self.backend, self.cfg.as_dict(), gt, sources)
             save_map(self.path, wmap)
