@@ -71,6 +71,12 @@ def test_place_spacing_counts_a_stop_as_one_place():
     assert _place_spacing(track[:1]) == 0.0
 
 
+def _traced(v):
+    """The verifier measuring the slide with every option off (as the evaluation's traces)."""
+    v.trace_along_track = True
+    return v
+
+
 def _stop_keyframes():
     """As test_verification_checks.keyframes, both passes along x at 2 m steps, but the
     robot stands still for keyframes 4-15 of each window (odometry jitter only)."""
@@ -96,7 +102,7 @@ def test_a_stop_in_the_window_no_longer_removes_the_spacing_term():
     from test_verification_checks import I, J, diagonal_sims, verifier
 
     kfs = _stop_keyframes()
-    median = verifier(diagonal_sims()).verify(kfs, I, J)
+    median = _traced(verifier(diagonal_sims())).verify(kfs, I, J)
     place = verifier(diagonal_sims(), spacing_per_place=True).verify(kfs, I, J)
     assert median.accepted and place.accepted
     assert median.along_track[3] < 0.5  # the median step sits in the stop
@@ -109,7 +115,8 @@ def test_a_stop_in_the_window_no_longer_removes_the_spacing_term():
 def test_slide_along_a_straight_track_moves_the_closure_along_it_only():
     from test_verification_checks import I, J, diagonal_sims, keyframes, straight, verifier
 
-    v = verifier(diagonal_sims()).verify(keyframes(straight()), I, J)
+    assert verifier(diagonal_sims()).verify(keyframes(straight()), I, J).along_track is None
+    v = _traced(verifier(diagonal_sims())).verify(keyframes(straight()), I, J)
     slide = v.along_track[0]
     # pass 1 walks along x in keyframe i's frame (yaw 0): one metre of slide, one metre in x
     assert abs(slide[0]) == pytest.approx(1.0, abs=1e-6)
@@ -130,7 +137,7 @@ def test_slide_on_a_turning_track_turns_the_fit_and_widens_the_yaw():
     from test_verification_checks import I, J, _l_keyframes, _shifted_sims, verifier
 
     kfs = _l_keyframes()
-    iso = verifier(_shifted_sims(2)).verify(kfs, I, J)
+    iso = _traced(verifier(_shifted_sims(2))).verify(kfs, I, J)
     assert abs(math.degrees(iso.along_track[0][2])) > 2.0  # deg of fit turn per m of slide
     along = verifier(_shifted_sims(2), cov_spacing_mode="along_track").verify(kfs, I, J)
     spread = verifier(_shifted_sims(2), cov_slide_spread_factor=2.0, max_yaw_sigma_rad=1.0)

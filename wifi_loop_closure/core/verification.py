@@ -83,7 +83,8 @@ class Verification:
     matched_pairs: int = 0
     mean_residual_m: float = math.nan
     # (d closure / d shift of every match along the other track per m (3,), the kept
-    # pairs' rms k-best spread (m), the place spacing (m)) of an accepted fit
+    # pairs' rms k-best spread (m), the place spacing (m), the median step (m)) of an
+    # accepted fit, when an option needs it or `SequenceVerifier.trace_along_track`
     along_track: tuple[np.ndarray, float, float, float] | None = None
 
 
@@ -96,8 +97,8 @@ class _Alignment:
     q: np.ndarray | None = None  # kept correspondences (other window's odometry positions)
     p: np.ndarray | None = None  # kept nodes of this window
     wn: np.ndarray | None = None  # normalised weights of the kept pairs
-    arc: np.ndarray | None = None  # path length along the other window's track at q (m)
-    spread: np.ndarray | None = None  # per kept pair: rms distance of its k matches from q
+    cols: np.ndarray | None = None  # per kept pair: its k matches in the other window
+    s_cols: np.ndarray | None = None  # and their similarities
     m: int = 0
     mean_res: float = math.nan
 
@@ -126,6 +127,9 @@ class SequenceVerifier:
         self.spacing_along_track = p.cov_spacing_mode == "along_track"
         self.spacing_per_place = p.spacing_per_place
         self.slide_spread_factor = p.cov_slide_spread_factor
+        # measure the slide on every verified closure even with the options off (the
+        # evaluation's traces set it; it costs two refits per closure)
+        self.trace_along_track = False
         self.max_yaw_sigma = p.max_yaw_sigma_rad
         self.yaw_budget = p.yaw_budget_rad
         self.min_overlap_m = p.min_overlap_m
@@ -190,7 +194,14 @@ class SequenceVerifier:
         # a passed alignment carries all of them
         assert fwd.fit is not None and fwd.q is not None and fwd.p is not None
         assert fwd.wn is not None
-        along = self._along_track(keyframes[i], keyframes[j], fwd, pi, pj)
+        along = (
+            self._along_track(keyframes[i], keyframes[j], fwd, pi, pj)
+            if self.trace_along_track
+            or self.spacing_per_place
+            or self.spacing_along_track
+            or self.slide_spread_factor > 0
+            else None
+        )
         closure = self._closure(
             keyframes[i],
             keyframes[j],
@@ -201,7 +212,7 @@ class SequenceVerifier:
             similarity,
             fwd.m,
             fwd.mean_res,
-            along[2] if self.spacing_per_place else along[3],
+            along[2] if along is not None and self.spacing_per_place else _spacing(pi, pj),
             along,
         )
         # the yaw check needs only the forward fit, and fails more often than the
@@ -244,10 +255,7 @@ class SequenceVerifier:
         p = dst_xy[has]
         if float(w.mean()) < self.min_mean_match_sim:
             return _Alignment(WEAK_MATCHES, m=m)
-        arc_src = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(src_xy, axis=0).T))])
-        tan = (s_top[has] * arc_src[top[has]]).sum(axis=1) / s_sum[has]  # arc position of q
-        off = src_xy[top[has]] - q[:, None, :]
-        spr = np.sqrt((s_top[has] * (off**2).sum(axis=2)).sum(axis=1) / s_sum[has])
+        cols, s_cols = top[has], s_top[has]
         fit = fit_rigid_2d_unchecked(q, p, w)
         if self.inlier_residual > 0:
             # drop the worst pair and refit while it is off by more than the limit: one at a
@@ -256,7 +264,8 @@ class SequenceVerifier:
                 if len(q) - 1 < min_pairs:
                     return _Alignment(TOO_FEW_PAIRS, fit=fit, m=len(q) - 1)
                 keep = np.arange(len(q)) != int(np.argmax(fit.residuals))
-                q, p, w, tan, spr = q[keep], p[keep], w[keep], tan[keep], spr[keep]
+                q, p, w = q[keep], p[keep], w[keep]
+                cols, s_cols = cols[keep], s_cols[keep]
                 fit = fit_rigid_2d_unchecked(q, p, w)
         m = len(q)
         if min_path > 0 and _path_length(p) < min_path:
@@ -268,7 +277,7 @@ class SequenceVerifier:
         mean_res = float(fit.residuals.mean())
         if not mean_res < self.max_residual:
             return _Alignment(RESIDUAL, fit=fit, m=m, mean_res=mean_res)
-        return _Alignment("", fit, q, p, wn, tan, spr, m, mean_res)
+        return _Alignment("", fit, q, p, wn, cols, s_cols, m, mean_res)
 
     def _overlap_needed(self, track: np.ndarray) -> tuple[int, float]:
         """(pairs, path length in m) the kept pairs of a window with this track must reach.
@@ -302,24 +311,25 @@ class SequenceVerifier:
         apart along the track scans still look alike (a flat similarity profile spreads them).
         (3) the place spacing of the two windows (`_place_spacing`)."""
         assert fwd.q is not None and fwd.p is not None and fwd.wn is not None
-        assert fwd.arc is not None and fwd.spread is not None
+        assert fwd.cols is not None and fwd.s_cols is not None
         inv_i = tuple(float(v) for v in inverse(kf_i.pose.as_array()))
         pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
         h = 0.25
         rel = []
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pj, axis=0).T))])
-        here = np.column_stack(
-            [np.interp(fwd.arc, arc, pj[:, 0]), np.interp(fwd.arc, arc, pj[:, 1])]
-        )
+        s_sum = fwd.s_cols.sum(axis=1)
+        at = (fwd.s_cols * arc[fwd.cols]).sum(axis=1) / s_sum  # path position of each q
+        here = np.column_stack([np.interp(at, arc, pj[:, 0]), np.interp(at, arc, pj[:, 1])])
         for sgn in (1.0, -1.0):
-            a = fwd.arc + sgn * h
+            a = at + sgn * h
             there = np.column_stack([np.interp(a, arc, pj[:, 0]), np.interp(a, arc, pj[:, 1])])
             f = fit_rigid_2d_unchecked(fwd.q + there - here, fwd.p, fwd.wn)
             t = (float(f.translation[0]), float(f.translation[1]), f.angle)
             rel.append(np.array(_compose(inv_i, _compose(t, pose_j))))
         d = rel[0] - rel[1]
         d[2] = wrap_angle(d[2])
-        spread = math.sqrt(float(fwd.wn @ fwd.spread**2))
+        off2 = ((pj[fwd.cols] - fwd.q[:, None, :]) ** 2).sum(axis=2)
+        spread = math.sqrt(float(fwd.wn @ ((fwd.s_cols * off2).sum(axis=1) / s_sum)))
         return d / (2 * h), spread, _place_spacing(pi, pj), _spacing(pi, pj)
 
     def _consistent(self, fwd: _Alignment, bwd: _Alignment) -> bool:
