@@ -5,12 +5,16 @@ says how each figure is made.
 
     python bench/closure_diagnosis.py --datasets ipin,ms_ilc [--sessions t26] [--all]
     python bench/closure_diagnosis.py --funnel --datasets ms_ilc,ipin,sim [--jobs 2]
+    python bench/closure_diagnosis.py --verified --datasets ms_ilc,ipin,sim [--set NAME=VALUE]
 
 Sessions as in bench/real_data.py, default parameters; by default only the sessions the
 closures made worse are listed (`--all`: every session with a closure). Writes
 OUT/closure_diagnosis.json and .md. `--funnel`: instead, where each dataset's ground-truth
 revisits are lost (wifi_loop_closure/eval/closure_funnel.py), one row per session and the
-dataset totals; writes OUT/closure_funnel.json and .md.
+dataset totals; writes OUT/closure_funnel.json and .md. `--verified`: every closure the
+verifier accepts, with its error vector, covariance and slide along the path
+(wifi_loop_closure/eval/verified_closures.py), and per dataset the NEES of the true ones;
+`--set` overrides parameters as in bench/real_data.py; writes OUT/verified_closures.json.
 """
 
 from __future__ import annotations
@@ -76,6 +80,39 @@ def funnel_session(s: rd.Session) -> dict:
     counts = funnel_of_run(trace, result.keyframes, result.closures, ev.is_true, gt_kf, cfg)
     row["stages"] = dict(counts)
     return row
+
+
+def verified_session(s: rd.Session, overrides: list[str]) -> dict:
+    from wifi_loop_closure import pipeline, results
+    from wifi_loop_closure.eval.verified_closures import VerifiedTrace, rows
+
+    cfg = rd.default_config(overrides)
+    trace = VerifiedTrace()
+    result = pipeline.run(rd.open_loader(s), cfg, progress=False, observe=trace.attach)
+    gt_kf = results.ground_truth_at_keyframes(result)
+    table = [] if gt_kf is None else rows(trace, gt_kf, result.closures)
+    return {"dataset": s.dataset, "session": s.label, "closures": table}
+
+
+def run_verified(args: argparse.Namespace, sessions: list[rd.Session]) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+    from itertools import repeat
+
+    from wifi_loop_closure.eval.verified_closures import nees_summary
+
+    cfg = rd.default_config(args.set)
+    limits = (cfg["evaluation.max_position_error_m"], cfg["evaluation.max_yaw_error_deg"])
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        out = list(pool.map(verified_session, sessions, repeat(args.set)))
+    summary = {}
+    for ds in dict.fromkeys(r["dataset"] for r in out):
+        table = [c for r in out if r["dataset"] == ds for c in r["closures"]]
+        summary[ds] = nees_summary(table, *limits)
+        print(f"{ds}: {summary[ds]}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    report = {"command": " ".join(sys.argv), "summary": summary, "sessions": out}
+    (args.out / "verified_closures.json").write_text(json.dumps(report) + "\n")
+    return 0
 
 
 def funnel_markdown(rows: list[dict]) -> str:
@@ -145,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sessions", default="")
     ap.add_argument("--all", action="store_true", help="every session with a closure")
     ap.add_argument("--funnel", action="store_true", help="where the revisits are lost")
+    ap.add_argument("--verified", action="store_true", help="every verified closure, NEES")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--jobs", type=int, default=2, help="sessions in parallel (--funnel)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/closure_diagnosis"))
     ap.add_argument("--data", type=Path, default=Path("../shared/datasets"))
@@ -154,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         sessions = rd.select(sessions, args.sessions.split(","))
     if args.funnel:
         return run_funnel(args, sessions)
+    if args.verified:
+        return run_verified(args, sessions)
     started = time.perf_counter()
     out = []
     for s in sessions:
