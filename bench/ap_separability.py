@@ -70,10 +70,14 @@ def session_keyframes(s: rd.Session, overrides: list[str]):
     return kfs, gt[:, :2]
 
 
-def run_with_matrix(s: rd.Session, sims: np.ndarray, kfs: list, overrides: list[str]) -> dict:
+def run_with_matrix(
+    s: rd.Session, sims: np.ndarray, kfs: list, overrides: list[str], funnel: bool = False
+) -> dict:
     """The session through the pipeline with `sims` (over `kfs`, the session's keyframes) as
-    the detector's similarity rows."""
+    the detector's similarity rows; with `funnel`, where its revisits are lost too
+    (eval/closure_funnel.py), under "funnel"."""
     from wifi_loop_closure import pipeline, results
+    from wifi_loop_closure.eval.closure_funnel import DetectorTrace, funnel_of_run
 
     shares = sims > 0
     # the detector asks for the rows of the keyframe it adds and, for windows, of earlier
@@ -89,13 +93,16 @@ def run_with_matrix(s: rd.Session, sims: np.ndarray, kfs: list, overrides: list[
             return ids, sims[q, ids]
 
         det.index._scores = scores
+        if funnel:
+            trace.attach(det)
 
-    res = pipeline.run(
-        rd.open_loader(s), rd.default_config(overrides), progress=False, observe=inject
-    )
+    trace = DetectorTrace()
+    cfg = rd.default_config(overrides)
+    res = pipeline.run(rd.open_loader(s), cfg, progress=False, observe=inject)
     if len(res.keyframes) != len(sims):
         raise RuntimeError(f"{s.label}: {len(res.keyframes)} keyframes, matrix of {len(sims)}")
-    summary, _ = results.evaluate(res, results.ground_truth_at_keyframes(res))
+    gt_kf = results.ground_truth_at_keyframes(res)
+    summary, ev = results.evaluate(res, gt_kf)
     keys = ("loop_closures", "true_positives", "false_positives", "revisit_keyframes")
     out = {
         k: summary.get(k) for k in keys + ("covered_revisits", "ate_odometry_m", "ate_optimized_m")
@@ -103,6 +110,11 @@ def run_with_matrix(s: rd.Session, sims: np.ndarray, kfs: list, overrides: list[
     out["made_worse"] = bool(
         out["loop_closures"] and out["ate_optimized_m"] > 1.02 * out["ate_odometry_m"]
     )
+    if funnel and ev is not None:
+        trace.finish()
+        out["funnel"] = dict(
+            funnel_of_run(trace, res.keyframes, res.closures, ev.is_true, gt_kf, cfg)
+        )
     return out
 
 
@@ -123,6 +135,10 @@ def totals(rows: list[dict], variant: str) -> dict:
             if r["variant"] == variant and (r.get("pipeline") or {}).get("made_worse")
         ],
         "with_closures": sum(1 for p in mine if p["loop_closures"]),
+        "funnel": {
+            stage: sum(p.get("funnel", {}).get(stage, 0) for p in mine)
+            for stage in sorted({k for p in mine for k in p.get("funnel", {})})
+        },
     }
 
 
@@ -171,6 +187,15 @@ def markdown(rows: list[dict], variants: list[str], pipeline: bool) -> str:
             rr = "—" if t["pooled_recall"] is None else f"{t['pooled_recall']:.3f}"
             worse = f"{len(t['made_worse'])} of {t['with_closures']} {t['made_worse'] or ''}"
             out.append(f"| {v} | {t['true']}/{t['false']} | {p} | {rr} | {worse} |")
+        for v in variants:
+            stages = totals(rows, v)["funnel"]
+            if stages:
+                out.append(
+                    f"\n{v}, revisit keyframes by stage: "
+                    + ", ".join(
+                        f"{k} {n}" for k, n in sorted(stages.items(), key=lambda kv: -kv[1])
+                    )
+                )
     return "\n".join(out) + "\n"
 
 
@@ -183,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--pipeline", action="store_true", help="run each variant through the detector too"
+    )
+    ap.add_argument(
+        "--funnel", action="store_true", help="with --pipeline: where the revisits are lost"
     )
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument(
@@ -217,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
                 "separation": None if sep is None else asdict(sep),
             }
             if args.pipeline:
-                row["pipeline"] = run_with_matrix(s, sims, kfs, args.set)
+                row["pipeline"] = run_with_matrix(s, sims, kfs, args.set, args.funnel)
             rows.append(row)
             if sep is not None:
                 line = (

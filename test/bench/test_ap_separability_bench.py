@@ -24,7 +24,9 @@ def test_eq3_matrix_through_the_pipeline_reproduces_the_default_run(tmp_path):
     (s,) = rd.select(rd.plan(["ipin"], DATASETS), ["ipin:t21"])
     kfs, gt = aps.session_keyframes(s, [])
     sims = variant_matrix(encode([k.fingerprint for k in kfs]), "none")
-    injected = aps.run_with_matrix(s, sims, kfs, [])
+    injected = aps.run_with_matrix(s, sims, kfs, [], funnel=True)
+    assert injected["funnel"]["covered"] == injected["covered_revisits"]
+    assert sum(injected["funnel"].values()) == injected["revisit_keyframes"]
     default = rd.run_session(s)
     assert default["loop_closures"] >= 1
     for k in ("loop_closures", "true_positives", "false_positives", "covered_revisits"):
