@@ -99,6 +99,7 @@
       robust_kernel_scale: 3.0
       loop_extra_iterations: 1
       update_every_keyframes: 20
+      loop_update_every_keyframes: 200
       relinearize_threshold: 0.1
       relinearize_skip: 1
       max_pending_closures: 100

@@ -574,3 +574,61 @@ def test_settling_is_paid_when_the_estimate_is_read_or_by_the_next_update(drift)
     assert unread.counters["isam_updates"] == n + 1
     unread.latest_correction()
     assert unread.counters["isam_updates"] == n + 1
+
+
+def test_closures_the_estimate_satisfies_wait_for_loop_update_every_keyframes(drift):
+    """backend.loop_update_every_keyframes (issue 15 §5): a closure that moves the map goes
+    with the keyframes' next update (N - 1 at most); one that the current estimate already
+    satisfies within its covariance waits for L keyframes while the odometry goes on every
+    N, then goes in; flush() applies it at once. The map ends where an update per keyframe
+    puts it."""
+    odom, trav = drift
+    kfs = keyframes(odom, trav)
+
+    def loose(i: int, j: int) -> LoopClosure:
+        return true_closure(TRUTH, i, j, sigma_xy=3.0, sigma_yaw=0.3)
+
+    cfg = {
+        **HONEST,
+        "backend.update_every_keyframes": 10,
+        "backend.loop_update_every_keyframes": 50,
+    }
+    backend = PoseGraphBackend(Config(cfg).section("backend"))
+    for kf in kfs[:161]:
+        backend.add_keyframe(kf)
+    assert backend.add_loop_closure(true_closure(TRUTH, 0, 160)) == "added"  # metres off
+    for kf in kfs[161:170]:
+        backend.add_keyframe(kf)
+    assert backend.held_closures == 0  # in iSAM2 with keyframe 169
+    backend.add_keyframe(kfs[170])
+    # a loose closure (3 m, 0.3 rad) that the corrected map meets within its covariance
+    assert backend.add_loop_closure(loose(10, 170)) == "added"
+    updates = backend.counters["isam_updates"]
+    for kf in kfs[171:220]:  # 49 keyframes: odometry updates, the closure waits
+        backend.add_keyframe(kf)
+    assert backend.held_closures == 1
+    assert backend.counters["isam_updates"] >= updates + 4
+    backend.add_keyframe(kfs[220])  # the 50th
+    assert backend.held_closures == 0
+    # a third one waits again until flush()
+    backend.add_keyframe(kfs[221])
+    assert backend.add_loop_closure(loose(61, 221)) == "added"
+    assert backend.held_closures == 1
+    backend.flush()
+    assert backend.held_closures == 0
+    for kf in kfs[222:]:
+        backend.add_keyframe(kf)
+    each = PoseGraphBackend(
+        Config({**HONEST, "backend.update_every_keyframes": 1}).section("backend")
+    )
+    for kf in kfs:
+        each.add_keyframe(kf)
+        for i, j in ((10, 170), (61, 221)):
+            if kf.id == j:
+                assert each.add_loop_closure(loose(i, j)) == "added"
+        if kf.id == 160:
+            assert each.add_loop_closure(true_closure(TRUTH, 0, 160)) == "added"
+    for b in (each, backend):
+        b.iterate(3)
+    a, b = each.optimized_array()[1], backend.optimized_array()[1]
+    assert np.max(np.hypot(*(a[:, :2] - b[:, :2]).T)) < 0.01

@@ -7,6 +7,8 @@ with their own covariance under a robust kernel. Every update hands iSAM2 only t
 and values, and new factors wait to be handed over together: one update per
 `backend.update_every_keyframes` keyframes, closures included, since a closure re-eliminates
 the loop it closes and the closures of neighbouring keyframes close nearly the same loop.
+A closure that the current estimate already satisfies within its covariance waits longer, up
+to `backend.loop_update_every_keyframes` keyframes, while the odometry goes on.
 Whatever reads the optimised poses (and a relocalisation) applies what waits first; map->odom
 is iSAM2's as it is (`flush` to include what waits).
 
@@ -40,7 +42,7 @@ import numpy as np
 from .map_store import MapFactor, WifiMap
 from .odometry_consistency import OdometryConsistency, odometry_sigmas
 from .params import BackendParams
-from .planar import between, compose, inverse
+from .planar import between, compose, inverse, wrap_angle
 from .pose_graph import Edge, PoseGraph
 from .types import Keyframe, LoopClosure, Pose2
 
@@ -146,6 +148,13 @@ class _Floating:
     loops: list[_Pending] = field(default_factory=list)
 
 
+# A closure that the current estimate satisfies within this Mahalanobis distance squared
+# (the chi-square median for 3 dof) barely moves the map: it may wait
+# (loop_update_every_keyframes). At the 99 % bound (11.34) more waited (re-eliminated -17 %
+# instead of -14 % on the simulated 4 h session) but sim seed 0's ATE rose 2.3 %.
+_AGREES_CHI2 = 2.37
+
+
 class PoseGraphBackend:
     """Incremental pose graph over keyframes (see the module docstring)."""
 
@@ -194,6 +203,12 @@ class PoseGraphBackend:
         self._held_values = gtsam.Values()
         self._held_keyframes = 0
         self._held_loops = 0
+        # Closures that wait apart from the keyframes (backend.loop_update_every_keyframes),
+        # and how many keyframes have come since the first of them.
+        self._held_loop_graph = gtsam.NonlinearFactorGraph()
+        self._loops_in_held_graph = 0
+        self._loop_wait = 0
+        self._moving_loop = False  # a loop factor since the last hold disagrees with the map
         self._session: int | None = None  # session of the latest keyframe
         self._new_session = False  # start_session() called: the next keyframe starts one
         self._session_of: dict[int, int] = {}
@@ -596,10 +611,39 @@ class PoseGraphBackend:
         graph.add(
             gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), self._loop_noise(cov))
         )
+        waits = self._p.loop_update_every_keyframes and self._p.update_every_keyframes > 1
+        if waits and not self._agrees_with_estimate(lc, cov):
+            self._moving_loop = True
         # The chain stays fresh until the closure reaches iSAM2 (iterate() then marks it).
         self._graph.loops.append(Edge(lc.from_id, lc.to_id, rel, cov))
         self.closures_in_graph.append(lc)
         self._observe_innovation(lc)
+
+    def _estimate_now(self, kf_id: int) -> Pose2 | None:
+        """The keyframe's pose as the graph has it now: iSAM2's estimate, or the initial
+        guess of a keyframe that waits for the next update."""
+        if self._held_values.exists(kf_id):
+            return _pose(self._held_values.atPose2(kf_id))
+        if self._applied_id is None or not self._isam.valueExists(kf_id):
+            return None
+        return _pose(self._isam.calculateEstimatePose2(kf_id))
+
+    def _agrees_with_estimate(self, lc: LoopClosure, cov: np.ndarray) -> bool:
+        """The closure holds within its own covariance (_AGREES_CHI2, 3 dof) on the
+        current estimate: the map already satisfies it as well as the closure can tell, so it
+        can wait (loop_update_every_keyframes). Its factor is weighed by 1 / lambda against
+        the odometry (_loop_noise), but that says how the graph trusts it, not how far the
+        closure can be from the truth."""
+        a, b = self._estimate_now(lc.from_id), self._estimate_now(lc.to_id)
+        if a is None or b is None:
+            return False
+        e = between(lc.relative_pose, between(a, b))
+        v = np.array([e.x, e.y, wrap_angle(e.yaw)])
+        try:
+            d2 = float(v @ np.linalg.solve(np.asarray(cov, dtype=float), v))
+        except np.linalg.LinAlgError:
+            return False
+        return d2 <= _AGREES_CHI2
 
     def _observe_innovation(self, lc: LoopClosure) -> None:
         poses = self._graph.poses
@@ -697,22 +741,54 @@ class PoseGraphBackend:
     ) -> None:
         """Keep new factors for the next update, which comes once `update_every_keyframes`
         keyframes wait, or N - 1 with a closure among them (N = 1: every keyframe and every
-        closure at once)."""
+        closure at once). With `loop_update_every_keyframes` L > 0, closures that the current
+        estimate already satisfies (_agrees_with_estimate) wait on their own until L keyframes
+        have come since the first of them (their update takes what waits with them), and the
+        keyframes in between go to iSAM2 every N as odometry."""
+        n = self._p.update_every_keyframes
+        # N = 1 keeps its meaning: an update per keyframe and per closure
+        every_loops = self._p.loop_update_every_keyframes if n > 1 else 0
+        agreeing, self._moving_loop = not self._moving_loop, False
+        if every_loops and loops and not keyframes and not values.size() and agreeing:
+            if not self._held_loop_graph.size():
+                self._loop_wait = 0
+            self._held_loop_graph.push_back(graph)
+            self._held_loops += loops
+            return
         self._held_graph.push_back(graph)
         self._held_values.insert(values)
         self._held_keyframes += keyframes
         self._held_loops += loops
-        n = self._p.update_every_keyframes
-        if self._held_keyframes >= n or (self._held_loops and self._held_keyframes >= n - 1):
+        if not every_loops:
+            if self._held_keyframes >= n or (self._held_loops and self._held_keyframes >= n - 1):
+                self._apply_held()
+            return
+        self._loops_in_held_graph += loops
+        if self._held_loop_graph.size():
+            self._loop_wait += keyframes
+            if self._loop_wait >= every_loops:
+                self._apply_held()
+                return
+        if self._loops_in_held_graph and self._held_keyframes >= n - 1:  # closures that move it
             self._apply_held()
+            return
+        if self._held_keyframes >= n:
+            graph, values = self._held_graph, self._held_values
+            self._held_graph, self._held_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            self._held_keyframes = 0
+            self._update(graph, values)
 
     def _apply_held(self) -> None:
         """One iSAM2 update with every held factor; the settling iterations if it closes loops."""
+        if self._held_loop_graph.size():
+            self._held_graph.push_back(self._held_loop_graph)
+            self._held_loop_graph = gtsam.NonlinearFactorGraph()
         if not self._held_graph.size() and not self._held_values.size():
             return
         graph, values, loops = self._held_graph, self._held_values, self._held_loops
         self._held_graph, self._held_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        self._held_keyframes = self._held_loops = 0
+        self._held_keyframes = self._held_loops = self._loops_in_held_graph = 0
+        self._loop_wait = 0
         self._update(graph, values)
         if loops:
             self._reweigh_loops()

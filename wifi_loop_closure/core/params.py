@@ -842,6 +842,22 @@ class BackendParams(Section):
         1,
         1000,
     )
+    loop_update_every_keyframes: int = param(
+        200,
+        "A loop closure that the current estimate already satisfies within the closure's "
+        "covariance (Mahalanobis distance squared <= 2.37, the chi-square median for 3 "
+        "dof) waits for iSAM2 until this many keyframes "
+        "have come since the first such closure, and goes in one update with what waits "
+        "with it; the keyframes in between go every update_every_keyframes as odometry, and "
+        "a closure that disagrees goes with them (with it, all that wait). On a long lapped "
+        "session most updates closed loops and each re-eliminated the loops it closed; the "
+        "closures that agree add little to the map. Reading the optimised poses, a "
+        "relocalisation, flush() and the backend node's flush timer "
+        "(ros.backend_flush_period_s) apply them at once. 0, or update_every_keyframes 1: "
+        "closures go with the keyframes' next update.",
+        0,
+        100000,
+    )
     relinearize_threshold: float = param(
         0.1,
         "iSAM2 relinearisation threshold on the tangent-space delta (GTSAM's default); "
