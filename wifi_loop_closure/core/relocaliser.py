@@ -49,7 +49,7 @@ import numpy as np
 from .alignment import RigidFit, fit_rigid_2d_unchecked
 from .params import RelocalisationParams
 from .types import Keyframe, LoopClosure, Pose2
-from .verification import SequenceVerifier, _spacing
+from .verification import SequenceVerifier, _spacing, stop_places
 
 # the latest keyframes (with candidates) that hypotheses are anchored on
 _ANCHORS = 3
@@ -589,8 +589,7 @@ def placement_covariance(
 
     x0 = np.array([fit.angle, fit.dst_centroid[0], fit.dst_centroid[1]])
     steps = np.hypot(*np.diff(src, axis=0).T)
-    moving = steps > 0.1 * float(steps.mean()) if len(steps) else np.zeros(0, dtype=bool)
-    place = np.concatenate([[0], np.cumsum(moving)])
+    moving, place = stop_places(steps)
     per_place = np.bincount(place)[place]
     w = np.asarray(weights, dtype=float) / per_place
     spacing = float(steps.sum()) / max(int(moving.sum()), 1)

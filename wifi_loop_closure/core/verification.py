@@ -498,6 +498,14 @@ def _path_length(track: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum()) if len(track) > 1 else 0.0
 
 
+def stop_places(steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which of a track's steps move, and each of its points' place index: a step shorter than
+    a tenth of the mean step is a robot standing still, and the keyframes of a stop are one
+    place (here and in relocaliser.placement_covariance)."""
+    moving = steps > 0.1 * float(steps.mean()) if len(steps) else np.zeros(0, dtype=bool)
+    return moving, np.concatenate([[0], np.cumsum(moving)])
+
+
 def _place_spacing(*tracks: np.ndarray) -> float:
     """Odometry path per place over the given tracks (m): the path over the steps of at
     least a tenth of the mean step. Keyframes of a robot standing still are one place (as
@@ -508,7 +516,7 @@ def _place_spacing(*tracks: np.ndarray) -> float:
     )
     if not len(steps):
         return 0.0
-    moving = steps > 0.1 * float(steps.mean())
+    moving, _ = stop_places(steps)
     return float(steps.sum()) / max(int(moving.sum()), 1)
 
 
@@ -518,8 +526,7 @@ def _per_place(track: np.ndarray, wn: np.ndarray) -> np.ndarray:
     still matches the same place many times over, which are not independent pairs."""
     if len(track) < 2:
         return wn
-    steps = np.hypot(*np.diff(track, axis=0).T)
-    place = np.concatenate([[0], np.cumsum(steps > 0.1 * float(steps.mean()))])
+    _, place = stop_places(np.hypot(*np.diff(track, axis=0).T))
     w: np.ndarray = wn / np.bincount(place)[place]
     out: np.ndarray = w / w.sum()
     return out
