@@ -57,7 +57,7 @@ def test_documented_make_targets_exist():
 def test_documented_subcommands_exist():
     from wifi_loop_closure.cli.main import SUBCOMMANDS
 
-    for name in set(re.findall(r"wifi-lc (\w+)", ALL)):
+    for name in set(re.findall(r"wifi-lc ([a-z][\w-]*[a-z])", ALL)):
         assert name in SUBCOMMANDS, f"docs mention wifi-lc {name}"
 
 

@@ -1,4 +1,4 @@
-"""`wifi-lc`: simulate, process, demo, parse, replay.
+"""`wifi-lc`: simulate, process, demo, parse, replay, dds-clean.
 
 Each subcommand lives in its own module with `register(subparsers)`, which adds its parser
 and sets `func(args) -> int`. Errors a user can act on are CliError (or ParameterError):
@@ -15,8 +15,8 @@ from wifi_loop_closure import __version__
 from wifi_loop_closure.cli.errors import CliError
 from wifi_loop_closure.core.params import ParameterError
 
-# Subcommand modules under wifi_loop_closure.cli, in the order --help lists them.
-SUBCOMMANDS: list[str] = ["demo", "simulate", "process", "parse", "replay"]
+# Subcommands (modules under wifi_loop_closure.cli, "-" as "_"), in the order --help lists them.
+SUBCOMMANDS: list[str] = ["demo", "simulate", "process", "parse", "replay", "dds-clean"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"wifi_loop_closure.cli.{name}").register(sub)
+        importlib.import_module(f"wifi_loop_closure.cli.{name.replace('-', '_')}").register(sub)
     return parser
 
 
