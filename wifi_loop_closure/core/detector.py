@@ -482,6 +482,7 @@ class LoopClosureDetector:
         for j in sorted(j for j in self._pending if j <= frontier):
             ids, sims = self._pending.pop(j)
             block = self._window_block(ids)
+            span_j = self.session_span(j)
             for i, s in zip(ids.tolist(), sims.tolist()):
                 v = self.verifier.verify(
                     self.keyframes,
@@ -489,8 +490,9 @@ class LoopClosureDetector:
                     j,
                     s,
                     window_matrix=block,
-                    span_i=self.session_span(i),
-                    span_j=self.session_span(j),
+                    # sessions are consecutive ids: an i at or after j's start is in j's
+                    span_i=span_j if i >= span_j.start else self.session_span(i),
+                    span_j=span_j,
                     positions=self._xy,
                 )
                 if v.accepted:
@@ -522,7 +524,9 @@ class LoopClosureDetector:
 
     def _window_matrix(self, win_i: range, win_j: range) -> np.ndarray:
         """sims[a, b] = sim(win_i[a], win_j[b]); needs win_i.stop <= win_j.start."""
-        return np.stack([self._row(b)[win_i.start : win_i.stop] for b in win_j], axis=1)
+        # np.stack(..., axis=1) (the same C-ordered array), for half of its cost
+        rows = [self._row(b)[win_i.start : win_i.stop] for b in win_j]
+        return np.array(rows).T.copy() if rows else np.zeros((len(win_i), 0))
 
     def _window_block(self, ids: np.ndarray) -> Callable[[range, range], np.ndarray]:
         """`_window_matrix` for the candidates `ids` of one keyframe j: they share window j,

@@ -583,7 +583,7 @@ def placement_covariance(
     sc = fit.src_centroid
     px, py = float(latest_xy[0]) - float(sc[0]), float(latest_xy[1]) - float(sc[1])
 
-    def placed(v: np.ndarray) -> np.ndarray:
+    def placed(v: Sequence[float]) -> np.ndarray:
         c, s = math.cos(v[0]), math.sin(v[0])
         return np.array([c * px - s * py + v[1], s * px + c * py + v[2], v[0]])
 

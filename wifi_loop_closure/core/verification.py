@@ -23,6 +23,7 @@ T o pose_j, so the constraint is  pose of j in frame of i = inv(pose_i) o T o po
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -62,6 +63,20 @@ def _compose(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, floa
 def inverse(a: np.ndarray) -> np.ndarray:
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2])])
+
+
+def _inverse(a: Sequence[float]) -> tuple[float, float, float]:
+    """`inverse` on plain floats."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
+
+
+@functools.lru_cache(maxsize=64)
+def _row_index(n: int) -> np.ndarray:
+    """np.arange(n)[:, None] (read-only, one per size): row indices for a gather per row."""
+    idx = np.arange(n)[:, None]
+    idx.flags.writeable = False
+    return idx
 
 
 def window(center: int, size: int, n: int) -> range:
@@ -241,40 +256,47 @@ class SequenceVerifier:
     def _align(self, sims: np.ndarray, dst_xy: np.ndarray, src_xy: np.ndarray) -> _Alignment:
         """Rows of `sims` are the nodes at `dst_xy`; each gets the similarity-weighted mean of
         its k most similar columns' `src_xy`; fit T(src) ~= dst, with inlier refits."""
+        # Runs ~5 times per keyframe on arrays of ~20 x 20: numpy's cost per call, not the
+        # arithmetic, is what it spends, so each selection is made once and reused (the
+        # same operations on the same values as before: closures are identical bit for bit)
         k = min(self.k, sims.shape[1])
         top = np.argsort(-sims, axis=1, kind="stable")[:, :k]
-        s_top = np.take_along_axis(sims, top, axis=1)
+        s_top = sims[_row_index(len(sims)), top]  # np.take_along_axis, without its checks
         s_sum = s_top.sum(axis=1)
         has = s_sum > 0
-        m = int(has.sum())
+        m = int(np.count_nonzero(has))
         min_pairs, min_path = self._overlap_needed(dst_xy)
         if m < min_pairs:
             return _Alignment(TOO_FEW_PAIRS, m=m)
-        q = (s_top[has, :, None] * src_xy[top[has]]).sum(axis=1) / s_sum[has, None]
-        w = s_sum[has] / np.count_nonzero(s_top[has] > 0, axis=1)  # mean similarity used
+        cols, s_cols, s_sum = top[has], s_top[has], s_sum[has]
+        q = (s_cols[:, :, None] * src_xy[cols]).sum(axis=1) / s_sum[:, None]
+        w = s_sum / np.count_nonzero(s_cols > 0, axis=1)  # mean similarity used
         p = dst_xy[has]
-        if float(w.mean()) < self.min_mean_match_sim:
+        if float(w.sum()) / m < self.min_mean_match_sim:  # w.mean()
             return _Alignment(WEAK_MATCHES, m=m)
-        cols, s_cols = top[has], s_top[has]
         fit = fit_rigid_2d_unchecked(q, p, w)
         if self.inlier_residual > 0:
             # drop the worst pair and refit while it is off by more than the limit: one at a
             # time, because a fit pulled by several outliers misjudges the inliers too
-            while float(fit.residuals.max()) > self.inlier_residual:
+            worst = int(fit.residuals.argmax())
+            while float(fit.residuals[worst]) > self.inlier_residual:
                 if len(q) - 1 < min_pairs:
                     return _Alignment(TOO_FEW_PAIRS, fit=fit, m=len(q) - 1)
-                keep = np.arange(len(q)) != int(np.argmax(fit.residuals))
+                keep = np.ones(len(q), dtype=bool)
+                keep[worst] = False
                 q, p, w = q[keep], p[keep], w[keep]
                 cols, s_cols = cols[keep], s_cols[keep]
                 fit = fit_rigid_2d_unchecked(q, p, w)
+                worst = int(fit.residuals.argmax())
         m = len(q)
         if min_path > 0 and _path_length(p) < min_path:
             return _Alignment(TOO_FEW_PAIRS, fit=fit, m=m)
         wn = w / w.sum()
-        spread = math.sqrt(float(wn @ ((q - wn @ q) ** 2).sum(axis=1)))
+        # fit.src_centroid is wn @ q, computed the same way by the fit
+        spread = math.sqrt(float(wn @ ((q - fit.src_centroid) ** 2).sum(axis=1)))
         if spread < self.min_spread:
             return _Alignment(DEGENERATE, m=m)
-        mean_res = float(fit.residuals.mean())
+        mean_res = float(fit.residuals.sum()) / m  # fit.residuals.mean()
         if not mean_res < self.max_residual:
             return _Alignment(RESIDUAL, fit=fit, m=m, mean_res=mean_res)
         return _Alignment("", fit, q, p, wn, cols, s_cols, m, mean_res)
@@ -356,25 +378,26 @@ class SequenceVerifier:
         spacing_m: float,
         along: tuple[np.ndarray, float, float, float] | None = None,
     ) -> LoopClosure:
-        inv_i = tuple(float(v) for v in inverse(kf_i.pose.as_array()))
+        pi = kf_i.pose
+        inv_i = _inverse((float(pi.x), float(pi.y), float(pi.yaw)))
         pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
         sc0, sc1 = float(fit.src_centroid[0]), float(fit.src_centroid[1])
 
-        def relative(theta: float, c: np.ndarray) -> np.ndarray:
+        def relative(theta: float, c0: float, c1: float) -> tuple[float, float, float]:
             # T(x) = R(theta)(x - sc) + c: parameters whose errors are uncorrelated. In
             # floats: the numeric Jacobian calls this 7 times per candidate.
             ct, st = math.cos(theta), math.sin(theta)
-            t = (c[0] - (ct * sc0 - st * sc1), c[1] - (st * sc0 + ct * sc1), theta)
-            return np.array(_compose(inv_i, _compose(t, pose_j)))
+            t = (c0 - (ct * sc0 - st * sc1), c1 - (st * sc0 + ct * sc1), theta)
+            return _compose(inv_i, _compose(t, pose_j))
 
         theta0, c0 = fit.angle, fit.dst_centroid
-        rel = relative(theta0, c0)
+        rel = relative(theta0, c0[0], c0[1])
         cov = self._covariance(
             fit,
             src,
             dst,
             wn,
-            lambda v: relative(v[0], v[1:]),
+            lambda v: relative(v[0], v[1], v[2]),
             np.array([theta0, c0[0], c0[1]]),
             spacing_m,
             None if along is None else along[0],
@@ -400,7 +423,7 @@ class SequenceVerifier:
         src: np.ndarray,
         dst: np.ndarray,
         wn: np.ndarray,
-        f: Callable[[np.ndarray], np.ndarray],
+        f: Callable[[list[float]], Sequence[float] | np.ndarray],
         x0: np.ndarray,
         spacing_m: float,
         slide: np.ndarray | None = None,
@@ -430,14 +453,17 @@ class SequenceVerifier:
         var_c = sigma2 * float(wn @ wn)
         var_t = sigma2 * float((wn**2) @ r2) / max(float(wn @ r2) ** 2, 1e-12)
         inflation = _ar1_inflation(fit.apply(src) - dst)
-        param_cov = np.diag([var_t, var_c, var_c]) * inflation
-        jac = np.zeros((3, 3))
+        param_cov = _diag3(var_t, var_c, var_c) * inflation
+        # central differences in floats (x0 +- eps e_col, element by element as numpy would
+        # add them, so the same values): arrays of 3 cost more to make than to compute
+        x = [float(v) for v in x0]
+        cols = []
         for col, eps in enumerate((1e-6, 1e-4, 1e-4)):
-            dx = np.zeros(3)
-            dx[col] = eps
-            d = f(x0 + dx) - f(x0 - dx)
-            d[2] = wrap_angle(d[2])
-            jac[:, col] = d / (2 * eps)
+            a = f([v + eps if n == col else v + 0.0 for n, v in enumerate(x)])
+            b = f([v - eps if n == col else v - 0.0 for n, v in enumerate(x)])
+            h = 2 * eps
+            cols.append(((a[0] - b[0]) / h, (a[1] - b[1]) / h, wrap_angle(a[2] - b[2]) / h))
+        jac = np.array([[c[r] for c in cols] for r in range(3)])
         cov = jac @ param_cov @ jac.T
         var_s = (self.spacing_factor * spacing_m) ** 2
         if slide is not None:
@@ -446,8 +472,14 @@ class SequenceVerifier:
                 var_slide, var_s = var_slide + var_s, 0.0
             cov += var_slide * np.outer(slide, slide)
         var_xy = self.floor_xy**2 + var_s
-        cov += np.diag([var_xy, var_xy, self.floor_yaw**2])
-        return 0.5 * (cov + cov.T)
+        cov += _diag3(var_xy, var_xy, self.floor_yaw**2)
+        out: np.ndarray = 0.5 * (cov + cov.T)
+        return out
+
+
+def _diag3(a: float, b: float, c: float) -> np.ndarray:
+    """np.diag([a, b, c]) (the same matrix, without its generic code)."""
+    return np.array([[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]])
 
 
 # AR(1) variance inflation is capped: with rho near 1 a window is one long correlated error
@@ -536,4 +568,13 @@ def _spacing(*tracks: np.ndarray) -> float:
     """Median odometry distance between consecutive keyframes over the given tracks (m)."""
     diffs = [np.diff(t, axis=0) for t in tracks if len(t) > 1]
     steps = [np.sqrt((d * d).sum(axis=1)) for d in diffs]  # np.linalg.norm(d, axis=1)
-    return float(np.median(np.concatenate(steps))) if steps else 0.0
+    if not steps:
+        return 0.0
+    # np.median's value (the middle one, or the mean of the middle two; NaN if any is NaN)
+    # from one sort: its partition and mean cost ~10x that on ~40 steps
+    s = np.sort(np.concatenate(steps))  # NaN sorts last
+    n = len(s)
+    if math.isnan(s[-1]):
+        return math.nan
+    half = n // 2
+    return float(s[half]) if n % 2 else (float(s[half - 1]) + float(s[half])) / 2
