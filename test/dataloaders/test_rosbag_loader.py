@@ -313,8 +313,8 @@ def test_pose_fields_read_from_cdr_equal_the_full_decode(bag_path, monkeypatch):
     from wifi_loop_closure.bag import pose_cdr
 
     calls = []
-    decode = pose_cdr.decode_pose
-    monkeypatch.setattr(pose_cdr, "decode_pose", lambda *a: calls.append(1) or decode(*a))
+    decode = pose_cdr.decode_fields
+    monkeypatch.setattr(pose_cdr, "decode_fields", lambda *a: calls.append(1) or decode(*a))
     fast = list(RosbagLoader(bag_path))
     n_pose = sum(not isinstance(e, FingerprintEvent) for e in fast)
     assert len(calls) >= n_pose > 100  # the fast path did read them

@@ -64,6 +64,27 @@ class PoseMessage(NamedTuple):
     pose: Pose
 
 
+class PoseFields(NamedTuple):
+    """The same, flat: one object per message instead of six (the loader reads ~40 poses
+    per second of data). `sec`/`nanosec` make it usable as a stamp."""
+
+    sec: int
+    nanosec: int
+    x: float
+    y: float
+    z: float
+    qx: float
+    qy: float
+    qz: float
+    qw: float
+
+    def message(self) -> PoseMessage:
+        return PoseMessage(
+            Header(Stamp(self.sec, self.nanosec)),
+            Pose(Point(self.x, self.y, self.z), Quaternion(self.qx, self.qy, self.qz, self.qw)),
+        )
+
+
 def decodable(msgtype: str) -> bool:
     return msgtype in _STRINGS
 
@@ -74,6 +95,12 @@ def _align(off: int, n: int) -> int:
 
 def decode_pose(raw: bytes | memoryview, msgtype: str) -> PoseMessage | None:
     """The stamp and pose of one serialised pose message, or None (see the module doc)."""
+    fields = decode_fields(raw, msgtype)
+    return None if fields is None else fields.message()
+
+
+def decode_fields(raw: bytes | memoryview, msgtype: str) -> PoseFields | None:
+    """`decode_pose` as `PoseFields`."""
     try:
         if len(raw) < 12 or raw[0] != 0 or raw[1] != _CDR_LE:
             return None
@@ -86,9 +113,7 @@ def decode_pose(raw: bytes | memoryview, msgtype: str) -> PoseMessage | None:
         x, y, z, qx, qy, qz, qw = _POSE.unpack_from(raw, _align(off, 8))
     except (struct.error, KeyError):
         return None
-    return PoseMessage(
-        Header(Stamp(sec, nanosec)), Pose(Point(x, y, z), Quaternion(qx, qy, qz, qw))
-    )
+    return PoseFields(sec, nanosec, x, y, z, qx, qy, qz, qw)
 
 
 def same_pose(a: object, b: object) -> bool:

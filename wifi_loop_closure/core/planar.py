@@ -48,7 +48,11 @@ def between(a: Pose2, b: Pose2) -> Pose2:
 def yaw_from_quaternion(q: Any) -> float:
     """Yaw (rotation about z) of a possibly non-planar, possibly unnormalised quaternion;
     NaN when it is zero or not finite (callers skip such poses and count them)."""
-    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    return yaw_from_xyzw(float(q.x), float(q.y), float(q.z), float(q.w))
+
+
+def yaw_from_xyzw(x: float, y: float, z: float, w: float) -> float:
+    """`yaw_from_quaternion` of the quaternion (x, y, z, w) given as floats."""
     n2 = x * x + y * y + z * z + w * w
     if not math.isfinite(n2) or n2 < 1e-12:
         return math.nan

@@ -50,9 +50,9 @@ from wifi_loop_closure.core.ordering import (
     ReorderBuffer,
 )
 from wifi_loop_closure.core.params import KeyframeParams
-from wifi_loop_closure.core.planar import seconds_from_ns
+from wifi_loop_closure.core.planar import seconds_from_ns, yaw_from_xyzw
 from wifi_loop_closure.core.stamps import NEW_SESSION, StampGuard
-from wifi_loop_closure.core.types import OdometrySample
+from wifi_loop_closure.core.types import OdometrySample, Pose2
 from wifi_loop_closure.dataloaders.base import LoaderError, LoaderStats
 
 log = logging.getLogger(__name__)
@@ -222,7 +222,7 @@ class RosbagLoader:
             for conn, log_ns, raw in reader.messages(connections=conns):
                 ok = fast.get(conn.id)
                 if ok is not False and pose_cdr.decodable(conn.msgtype):
-                    quick = pose_cdr.decode_pose(raw, conn.msgtype)
+                    quick = pose_cdr.decode_fields(raw, conn.msgtype)
                     if ok and quick is not None:
                         yield conn.topic, conn.msgtype, log_ns, quick
                         continue
@@ -231,7 +231,7 @@ class RosbagLoader:
                 except AnyReaderError as exc:
                     msg = exc
                 if ok is None and pose_cdr.decodable(conn.msgtype):
-                    fast[conn.id] = quick is not None and pose_cdr.same_pose(quick, msg)
+                    fast[conn.id] = quick is not None and pose_cdr.same_pose(quick.message(), msg)
                 yield conn.topic, conn.msgtype, log_ns, msg
             return
         store = ts_mod.typestore()
@@ -324,20 +324,25 @@ class RosbagLoader:
         return stamp_seconds(header_stamp)
 
     def _event(self, role: int, msg: Any, msgtype: str, log_ns: int, topic: str) -> Event | None:
-        stamp = self._stamp(msg.header.stamp, log_ns, topic)
+        flat = type(msg) is pose_cdr.PoseFields  # read from its CDR fields (_raw_messages)
+        stamp = self._stamp(msg if flat else msg.header.stamp, log_ns, topic)
         if role == FINGERPRINT:
             readings = readings_from_fingerprint_msg(msg)
             kept = tuple(r for r in readings if math.isfinite(r.rssi_dbm))
             if len(kept) != len(readings):
                 self.stats.skip(f"non-finite RSSI on {topic}", len(readings) - len(kept))
             return FingerprintEvent(stamp, kept, msg.source)
-        pose = pose2_from_msg(msg)
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
+        if flat:  # pose2_from_msg's floats, without its six objects per message
+            x, y, yaw = msg.x, msg.y, yaw_from_xyzw(msg.qx, msg.qy, msg.qz, msg.qw)
+        else:
+            pose = pose2_from_msg(msg)
+            x, y, yaw = pose.x, pose.y, pose.yaw
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
             self.stats.skip(f"non-finite pose on {topic}")
             return None
         if role == ODOMETRY:
-            return OdometryEvent(stamp, OdometrySample(stamp, pose.x, pose.y, pose.yaw))
-        return GroundTruthEvent(stamp, pose)
+            return OdometryEvent(stamp, OdometrySample(stamp, x, y, yaw))
+        return GroundTruthEvent(stamp, Pose2(x, y, yaw))
 
     def __iter__(self) -> Iterator[Event]:
         self.stamp_guard = StampGuard(self.max_stamp_jump_s, self.stamp_jump_confirmations)
