@@ -48,6 +48,7 @@ from .similarity import SimilarityModel
 from .thresholds import ADAPTIVE, AdaptiveThresholds
 from .types import Keyframe, LoopClosure
 from .verification import SequenceVerifier, compose, inverse
+from .yaw_anchor import YawAnchors
 
 # Sessions are laid end to end on the candidate index's travel axis with this gap between
 # them, so that every keyframe of an earlier session lies behind any distance gate.
@@ -109,6 +110,23 @@ class _Suppressor:
             moved = np.array([compose(corr[g], pt)[:2] for g in range(n)])
             out[a] = int((np.linalg.norm(moved - moved[a], axis=1) <= self.agreement_m).sum())
         return out
+
+    def near_published(self, c: LoopClosure, radius: int) -> bool:
+        """Whether a published closure lies within `radius` ids of c at both ends."""
+        for p in reversed(self.published):
+            if c.to_id - p.to_id > radius:
+                break
+            if abs(c.to_id - p.to_id) <= radius and abs(c.from_id - p.from_id) <= radius:
+                return True
+        return False
+
+    def drop_near(self, c: LoopClosure, radius: int) -> None:
+        """Forget the undecided closures within `radius` ids of c at both ends."""
+        self.undecided = [
+            u
+            for u in self.undecided
+            if not (abs(u.to_id - c.to_id) <= radius and abs(u.from_id - c.from_id) <= radius)
+        ]
 
     def add(self, c: LoopClosure) -> None:
         # published ones are sorted by to_id; only the last few can be within the radius
@@ -219,6 +237,17 @@ class LoopClosureDetector:
         self._xy = np.zeros((64, 2))  # odometry positions by id, grown by doubling
         self.gate = ClosureGate(
             cfg.section("backend"), cfg["verification.odometry_gate_probability"]
+        )
+        self._anchors = YawAnchors(cfg.section("verification"), cfg["verification.nms_agreement_m"])
+        self._anchors_on = (
+            cfg["verification.yaw_anchor_max_sigma_rad"] > cfg["verification.max_yaw_sigma_rad"]
+        )
+        self._tentative_nms = _Suppressor(
+            cfg["verification.nms_radius_keyframes"],
+            cfg["verification.nms_agreement_m"],
+            cfg["verification.yaw_anchor_min_agreeing"],
+            self.keyframes,
+            cfg["verification.nms_rank"],
         )
         self._window_length_m = cfg["verification.window_length_m"]
         self._window_chosen = self._window_length_m <= 0
@@ -361,6 +390,10 @@ class LoopClosureDetector:
     def counters(self) -> dict[str, int]:
         out = dict(self._counters)
         out["suppressed"] = self._nms.suppressed
+        if self._anchors_on:
+            out["yaw_anchored"] = self._anchors.anchored
+            out["yaw_tentative_unanchored"] = self._anchors.expired
+            out["yaw_anchored_published"] = len(self._tentative_nms.published)
         out["unsupported"] = self._nms.unsupported
         if self._nms.eager_published:
             out["published_early_relocalising"] = self._nms.eager_published
@@ -499,11 +532,22 @@ class LoopClosureDetector:
                     assert v.closure is not None  # an accepted verification carries it
                     self._count("verified")
                     self._nms.add(v.closure)
+                    if self._anchors_on:
+                        self._add_anchored(self._anchors.add_anchor(v.closure, self.keyframes))
                 else:
                     self._count(v.reason)
+                    if v.tentative:
+                        assert v.closure is not None  # a tentative verification carries it
+                        self._add_anchored(self._anchors.add_tentative(v.closure, self.keyframes))
+        decided = self._nms.decide(frontier)
+        if self._anchors_on:
+            self._anchors.expire(frontier)
+            for c in decided:
+                self._tentative_nms.drop_near(c, self.verifier.window_size)
+            decided = sorted(decided + self._tentative_nms.decide(frontier), key=_to_id)
         self._drop_rows()
         out = []
-        for c in self.gate.admit(self._nms.decide(frontier), self.keyframes):
+        for c in self.gate.admit(decided, self.keyframes):
             c.detected_stamp = self._last_stamp
             if self.is_inter_session(c):
                 if self._placing(self.keyframes[c.to_id]):
@@ -515,6 +559,17 @@ class LoopClosureDetector:
             out.append(c)
         self._count("published", len(out))
         return out
+
+    def _add_anchored(self, released: list[LoopClosure]) -> None:
+        """Anchored tentative closures fill the gaps that the certain ones leave: one whose
+        NMS neighbour is a published closure is dropped, and the NMS of the certain closures
+        never sees them (its stretches are decided as without anchoring); the others pass
+        their own NMS, and a published closure removes its undecided neighbours there."""
+        for c in released:
+            if self._nms.near_published(c, self.verifier.window_size):
+                self._count("yaw_anchored_dropped_near_published")
+            else:
+                self._tentative_nms.add(c)
 
     def _row(self, m: int) -> np.ndarray:
         row = self._rows.get(m)
@@ -571,7 +626,7 @@ class LoopClosureDetector:
     @property
     def closures(self) -> list[LoopClosure]:
         """All closures published so far, by `to` id."""
-        return list(self._nms.published)
+        return sorted(self._nms.published + self._tentative_nms.published, key=_to_id)
 
 
 def similarity_matrix(fingerprints: Sequence[Fingerprint], cfg: Config | None = None) -> np.ndarray:

@@ -561,6 +561,48 @@ class VerificationParams(Section):
         0.0,
         10.0,
     )
+    yaw_anchor_max_sigma_rad: float = param(
+        0.0,
+        "If > max_yaw_sigma_rad, a closure whose yaw standard deviation lies between the "
+        "two is not rejected but held until an anchor agrees with it: a verified closure "
+        "within max_yaw_sigma_rad, yaw_anchor_min_offset_keyframes to "
+        "yaw_anchor_max_offset_keyframes ids away at one end (so that their windows share "
+        "at most half their scans and their yaw errors are independent), which, carried "
+        "along the odometry, predicts its yaw within yaw_anchor_agreement_rad and its "
+        "position within nms_agreement_m (core/yaw_anchor.py). 0: off.",
+        0.0,
+        10.0,
+    )
+    yaw_anchor_agreement_rad: float = param(
+        0.052,
+        "With yaw_anchor_max_sigma_rad: how far (rad) the anchor's predicted yaw may be "
+        "from the held closure's. 0.052 = 3 deg.",
+        0.0,
+        10.0,
+    )
+    yaw_anchor_min_agreeing: int = param(
+        4,
+        "With yaw_anchor_max_sigma_rad: anchored closures fill only the stretches where no "
+        "certain closure was verified, through their own NMS, which publishes nothing from"
+        " a stretch whose best one is agreed with by fewer than this many (as "
+        "min_agreeing_closures).",
+        0,
+        1000,
+    )
+    yaw_anchor_min_offset_keyframes: int = param(
+        10,
+        "With yaw_anchor_max_sigma_rad: an anchor lies at least this many ids away at one "
+        "end (w/2: windows that share at most half their keyframes).",
+        0,
+        100000,
+    )
+    yaw_anchor_max_offset_keyframes: int = param(
+        30,
+        "With yaw_anchor_max_sigma_rad: an anchor lies at most this many ids away at both "
+        "ends; a held closure waits until this many keyframes after its `to` are verified.",
+        1,
+        100000,
+    )
     cov_floor_yaw_rad: float = param(
         0.01,
         "Added in quadrature to the residual-derived yaw standard deviation of a closure (rad).",

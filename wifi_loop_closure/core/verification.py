@@ -101,6 +101,9 @@ class Verification:
     # pairs' rms k-best spread (m), the place spacing (m), the median step (m)) of an
     # accepted fit, when an option needs it or `SequenceVerifier.trace_along_track`
     along_track: tuple[np.ndarray, float, float, float] | None = None
+    # rejected for its yaw sigma alone, within verification.yaw_anchor_max_sigma_rad: the
+    # closure is carried, for a neighbour with a certain yaw to confirm (core/yaw_anchor.py)
+    tentative: bool = False
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,7 @@ class SequenceVerifier:
         self.trace_along_track = False
         self.max_yaw_sigma = p.max_yaw_sigma_rad
         self.yaw_budget = p.yaw_budget_rad
+        self.anchored_max_yaw_sigma = p.yaw_anchor_max_sigma_rad
         self.min_overlap_m = p.min_overlap_m
         self.min_overlap_pairs = p.min_overlap_pairs
         self.overlap_fraction = p.min_overlap_window_fraction
@@ -233,7 +237,9 @@ class SequenceVerifier:
         # the yaw check needs only the forward fit, and fails more often than the
         # forward-backward check that would need a second alignment: it goes first
         yaw_sigma = math.sqrt(closure.covariance[2, 2])
-        if not yaw_sigma <= self.max_yaw_sigma or (
+        # between max_yaw_sigma and the anchored cap: held until a neighbour's yaw agrees
+        tentative = not yaw_sigma <= self.max_yaw_sigma
+        if (tentative and not yaw_sigma <= self.anchored_max_yaw_sigma) or (
             self.yaw_budget > 0
             and not yaw_sigma + _direction_disagreement(fwd.fit, fwd.q, fwd.p, yaw_sigma)
             <= self.yaw_budget
@@ -251,6 +257,10 @@ class SequenceVerifier:
                     matched_pairs=fwd.m,
                     mean_residual_m=fwd.mean_res,
                 )
+        if tentative:
+            return Verification(
+                False, YAW_UNCERTAIN, closure, fwd.fit, fwd.m, fwd.mean_res, along, tentative=True
+            )
         return Verification(True, "", closure, fwd.fit, fwd.m, fwd.mean_res, along)
 
     def _align(self, sims: np.ndarray, dst_xy: np.ndarray, src_xy: np.ndarray) -> _Alignment:
