@@ -7,7 +7,11 @@ prior, saved with `core.map_store.save_map` and read back with `load_map` (full 
 and the parameter check included). The search is what a new session does for each of its
 fingerprints before it has relocalised: `LoopClosureDetector` holding the map
 (`load_map`), the candidate search over every map keyframe without the distance gate
-(`CandidateIndex.scores` + `select`), timed for the fingerprints of another lap.
+(`CandidateIndex.scores` + `select`), timed for the fingerprints of another lap. Beside it,
+the step of `relocalisation.method: sequence` (core/sequence_filter.py: an odometry step,
+the fingerprint's similarities and the posterior's concentration), over the same
+fingerprints and the odometry steps of the map's first keyframes ("sequence ms"; its
+raster built once at load: "sequence build s").
 Goals: save <= 1 s, load <= 1 s, search <= 5 ms per fingerprint at 10k keyframes.
 
     python bench/bench_maps.py [--smoke] [--sizes 1000 10000]
@@ -31,6 +35,7 @@ from wifi_loop_closure.core.backend import PoseGraphBackend
 from wifi_loop_closure.core.detector import LoopClosureDetector
 from wifi_loop_closure.core.map_store import MapFactor, WifiMap, load_map, save_map
 from wifi_loop_closure.core.planar import between
+from wifi_loop_closure.core.sequence_filter import SequenceFilter
 from wifi_loop_closure.core.types import Keyframe
 from wifi_loop_closure.params import Config
 
@@ -90,6 +95,29 @@ def measure(n: int, stream: wl.LapStream, cfg: Config, repeats: int = 3) -> dict
         det.index.select(ids, sims)
         times.append(time.perf_counter() - t)
     search = wl.stats_ms(times)
+    # the sequence filter's step against the map, with the lap's odometry steps
+    t = time.perf_counter()
+    mc = det.map_contrast
+    flt = SequenceFilter(
+        np.asarray(loaded.poses)[:, :2],
+        mc.s_near if mc is not None else 0.6,
+        mc.s_far if mc is not None else 0.2,
+        mc.near_spread if mc is not None else 0.1,
+        radius_m=cfg["relocalisation.inlier_m"],
+    )
+    build_s = time.perf_counter() - t
+    poses = [k.pose for k in loaded.keyframes[: len(queries) + 1]]
+    n_map = len(loaded)
+    seq_times = []
+    for q, fp in enumerate(queries):
+        ids, sims = det.index.scores(fp, n_map - 1)
+        t = time.perf_counter()
+        if q:
+            flt.predict(between(poses[q - 1], poses[q]))
+        flt.update(ids, sims)
+        flt.concentration()
+        seq_times.append(time.perf_counter() - t)
+    seq = wl.stats_ms(seq_times)
     return {
         "keyframes": n,
         "readings": readings,
@@ -99,6 +127,10 @@ def measure(n: int, stream: wl.LapStream, cfg: Config, repeats: int = 3) -> dict
         "index_s": index_s,
         "search_ms": search["median_ms"],
         "search_p95_ms": search["p95_ms"],
+        "sequence_build_s": build_s,
+        "sequence_ms": seq["median_ms"],
+        "sequence_p95_ms": seq["p95_ms"],
+        "sequence_cells": int(flt.p.size),
     }
 
 
@@ -124,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
             "index s",
             "search ms (median)",
             "p95",
+            "sequence build s",
+            "sequence ms (median)",
+            "p95",
         ],
         [
             [
@@ -135,6 +170,9 @@ def main(argv: list[str] | None = None) -> int:
                 wl.fmt(r["index_s"], 3),
                 wl.fmt(r["search_ms"], 3),
                 wl.fmt(r["search_p95_ms"], 3),
+                wl.fmt(r["sequence_build_s"], 3),
+                wl.fmt(r["sequence_ms"], 3),
+                wl.fmt(r["sequence_p95_ms"], 3),
             ]
             for r in rows
         ],

@@ -332,6 +332,7 @@ def run_task(task: Task, overrides: list[str] | None = None, traces: bool = Fals
     from wifi_loop_closure.eval.relocalisation import (
         evaluate_session,
         placement_trace,
+        sequence_errors,
         trace_errors,
     )
 
@@ -375,10 +376,14 @@ def run_task(task: Task, overrides: list[str] | None = None, traces: bool = Fals
                         accepted=st.accepted,
                         best=st.best,
                         xy=[kf_xy[st.keyframe_id].x, kf_xy[st.keyframe_id].y],
+                        sequence_error_m=seq_err,
                         **st.measures,
                     )
-                    for st, err in zip(
-                        result.relocalisation_trace, trace_errors(result, gt_kf), strict=True
+                    for st, err, seq_err in zip(
+                        result.relocalisation_trace,
+                        trace_errors(result, gt_kf),
+                        sequence_errors(result, gt_kf),
+                        strict=True,
                     )
                 ]
         except Exception as exc:  # noqa: BLE001

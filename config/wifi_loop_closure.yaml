@@ -79,6 +79,8 @@
       confirm_travel_m: 6.0
       agreement_m: 2.0
       tentative_sigma_floor_m: 1.5
+      method: fit
+      sequence_min_mass: 0.9
       similarity_bar_from_map: true
     evaluation:
       max_position_error_m: 3.0

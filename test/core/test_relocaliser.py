@@ -262,3 +262,39 @@ def test_the_trace_says_how_well_the_matches_pin_a_placement_along_its_track():
     slides = [step.measures[f"slide_{d}m"] for d in (2, 3, 4, 5)]
     assert all(0.0 <= v < 1.0 for v in slides)
     assert slides == sorted(slides, reverse=True) and slides[-1] < slides[0]
+
+
+def test_method_sequence_places_a_session_where_the_filter_and_the_fit_agree():
+    route = l_route()
+    reloc = make(route, method="sequence")
+    got = run_session(reloc, route[:, :2], route)
+    assert got is not None, reloc.counters
+    m, placement, kf = got
+    p = Config().section("relocalisation")
+    assert p.min_travel_m <= m <= 30
+    placed = placement.apply(kf.pose)
+    assert math.hypot(placed.x - route[m, 0], placed.y - route[m, 1]) < 0.5
+    # the trace records the filter's concentration at every keyframe
+    assert all("sequence_mass" in s.measures for s in reloc.trace)
+    assert reloc.trace[-1].measures["sequence_mass"] >= p.sequence_min_mass
+
+
+def test_method_sequence_places_no_session_between_look_alike_places():
+    route = l_route()
+    twin = route + np.array([60.0, 0.0, 0.0])
+    reloc = make(np.vstack([route, twin]), method="sequence")
+    to_odom = inverse(OFFSET)
+    for m, t in enumerate(route):
+        kf = Keyframe(1000 + m, float(m), compose(to_odom, Pose2(*t)), float(m), None, session=1)
+        ids, sims = similarities(route[:, :2], t)
+        assert reloc.add(kf, np.concatenate([ids, ids + len(route)]), np.tile(sims, 2)) is None
+    assert max(s.measures["sequence_mass"] for s in reloc.trace) < 0.6
+
+
+def test_method_sequence_forgets_the_session_on_a_new_one():
+    route = l_route()
+    reloc = make(route, method="sequence")
+    assert run_session(reloc, route[:, :2], route[:25]) is not None
+    reloc.start_session()
+    assert run_session(reloc, route[:, :2], route[:5]) is None
+    assert reloc.trace[0].measures["sequence_mass"] < 0.5

@@ -301,6 +301,7 @@ class LoopClosureDetector:
         if self.map_contrast is not None:
             frac = self.cfg["verification.adaptive_match_fraction"]
             self.relocaliser.map_similarity_bar = self.map_contrast.level(frac)
+            self.relocaliser.map_contrast = self.map_contrast
 
     def _begin(self, kf: Keyframe) -> bool:
         """Bookkeeping of session boundaries; True when kf starts a session."""

@@ -33,6 +33,9 @@ class MapContrast:
     s_far: float  # high quantile of the similarity of far-apart keyframes
     near_pairs: int
     far_pairs: int
+    # robust spread (1.4826 x MAD) of the consecutive keyframes' similarities: how much one
+    # true match's score varies here (relocalisation.method sequence's emission)
+    near_spread: float = 0.0
 
     def level(self, fraction: float) -> float:
         """s_far + fraction x (s_near - s_far)."""
@@ -79,4 +82,6 @@ def measure_map_contrast(
     rank = int(np.ceil((1.0 - far_quantile) * far_n))  # 1-based rank from the bottom
     zeros = far_n - len(vals)
     s_far = 0.0 if rank <= zeros else float(np.sort(vals)[rank - zeros - 1])
-    return MapContrast(float(np.median(near)), s_far, len(near), far_n)
+    med = float(np.median(near))
+    spread = 1.4826 * float(np.median(np.abs(np.asarray(near) - med)))
+    return MapContrast(med, s_far, len(near), far_n, spread)

@@ -755,6 +755,23 @@ class RelocalisationParams(Section):
         0.0,
         100.0,
     )
+    method: str = param(
+        "fit",
+        "How a session is placed: fit (the track's fit, its tests and confirm_travel_m of "
+        "agreeing fits) or sequence (a histogram filter over the map's cells and headings "
+        "accumulates every fingerprint's similarity, core/sequence_filter.py; the session is "
+        "placed once sequence_min_mass of the posterior lies within 1.5 x inlier_m of its "
+        "mode and of where the track's fit puts the latest keyframe, the fit passing its "
+        "geometric tests: inliers, travel, spread, residual; docs/maps.md).",
+        choices=("fit", "sequence"),
+    )
+    sequence_min_mass: float = param(
+        0.9,
+        "method sequence: the share of the filter's posterior that must lie within "
+        "1.5 x inlier_m of its mode and of the fit's placement.",
+        0.0,
+        1.0,
+    )
     similarity_bar_from_map: bool = param(
         True,
         "The bar on a placement's mean match similarity is the lower of "

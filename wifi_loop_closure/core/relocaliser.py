@@ -47,7 +47,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .alignment import RigidFit, fit_rigid_2d_unchecked
+from .map_contrast import MapContrast
 from .params import RelocalisationParams
+from .planar import between
+from .sequence_filter import Concentration, SequenceFilter
 from .types import Keyframe, LoopClosure, Pose2
 from .verification import SequenceVerifier, _spacing, stop_places
 
@@ -65,6 +68,8 @@ _REFITS = 3
 _SLIDES_M = (2.0, 3.0, 4.0, 5.0)
 # chains of agreeing placements confirmed side by side (see Relocaliser._confirm)
 _CHAINS = 2
+# method sequence: the least evidence a fingerprint gives (one taken where the last was)
+_SEQUENCE_MIN_WEIGHT = 0.1
 # trace steps kept (the latest): a live session that never places keeps no more
 _TRACE_KEPT = 10_000
 # the counter of each acceptance test that fails
@@ -164,6 +169,9 @@ class Relocaliser:
         self.verifier = verifier
         # the map's own level for the match-similarity bar (core/map_contrast.py), if any
         self.map_similarity_bar: float | None = None
+        # the map's similarity levels, for method sequence's emission (set before the first add)
+        self.map_contrast: MapContrast | None = None
+        self._filter: SequenceFilter | None = None
         self.counters: dict[str, int] = {}
         self.start_session()
 
@@ -183,6 +191,12 @@ class Relocaliser:
         # one last; `tentative` is the latest
         self.tentatives: deque[Tentative] = deque(maxlen=_TRACE_KEPT)
         self.tentative: Tentative | None = None
+        # method sequence: the latest keyframe's best fit and which of its tests failed
+        self._fit: Placement | None = None
+        self._failed: set[str] = set()
+        self._last_pose: Pose2 | None = None
+        if self._filter is not None:
+            self._filter.reset()
 
     def _count(self, reason: str) -> None:
         self.counters[reason] = self.counters.get(reason, 0) + 1
@@ -201,11 +215,29 @@ class Relocaliser:
         self._cand_ids.append(np.asarray(ids, dtype=np.int64))
         self._cand_sims.append(np.asarray(sims, dtype=float))
         self._step = None
+        self._fit = None
+        self._failed = set()
+        sequence = self.p.method == "sequence"
+        concentration = self._sequence(kf, map_ids, map_sims) if sequence else None
         placement = self._place() if len(ids) else None
-        out = self._confirm(kf, placement) if len(ids) else None
-        if placement is not None:
-            self._tentative(kf, placement, confirmed=out is not None)
+        if concentration is None:
+            out = self._confirm(kf, placement) if len(ids) else None
+        else:
+            out = self._sequence_accept(kf, concentration)
+        if placement is not None or out is not None:
+            self._tentative(kf, out or placement, confirmed=out is not None)  # type: ignore[arg-type]
         step = self._step or TraceStep(kf.id, kf.travelled_distance_m, None, {})
+        if concentration is not None:
+            step = dataclasses.replace(
+                step,
+                measures={
+                    **step.measures,
+                    "sequence_mass": concentration.mass,
+                    "sequence_x": concentration.x,
+                    "sequence_y": concentration.y,
+                    "sequence_slope": self._filter.slope if self._filter else 0.0,
+                },
+            )
         self.trace.append(
             dataclasses.replace(
                 step,
@@ -216,6 +248,46 @@ class Relocaliser:
             )
         )
         return out
+
+    def _sequence(self, kf: Keyframe, map_ids: np.ndarray, map_sims: np.ndarray) -> Concentration:
+        """Feed the keyframe to the histogram filter (core/sequence_filter.py); its
+        concentration after this fingerprint."""
+        if self._filter is None:
+            mc = self.map_contrast
+            # a map without far pairs to measure: about the verifier's bar as the midway level
+            bar = self.verifier.min_mean_match_sim
+            near, far, spread = (
+                (mc.s_near, mc.s_far, mc.near_spread)
+                if mc is not None and mc.s_near > mc.s_far
+                else (bar + 0.2, bar - 0.2, 0.1)
+            )
+            self._filter = SequenceFilter(self.map_xy, near, far, spread, radius_m=self.p.inlier_m)
+        weight = 1.0
+        if self._last_pose is not None:
+            step = between(self._last_pose, kf.pose)
+            self._filter.predict(step)
+            # fingerprints of a robot standing still are one place's, not new evidence
+            weight = min(
+                1.0, max(_SEQUENCE_MIN_WEIGHT, math.hypot(step.x, step.y) / self.p.inlier_m)
+            )
+        self._last_pose = kf.pose
+        self._filter.update(map_ids, map_sims, weight)
+        return self._filter.concentration()
+
+    def _sequence_accept(self, kf: Keyframe, conc: Concentration) -> Placement | None:
+        """Method sequence: the latest fit, once the filter's posterior is concentrated and
+        the fit passes its geometric tests and puts the latest keyframe near the mode."""
+        fit = self._fit
+        if conc.mass < self.p.sequence_min_mass or fit is None or self._filter is None:
+            return None
+        if self._failed & {"inliers", "travel", "spread", "residual"}:
+            self._count("relocalisation_sequence_fit_failed")
+            return None
+        at = fit.apply(kf.pose)
+        if self._filter.mass_near(at.x, at.y) < self.p.sequence_min_mass:
+            self._count("relocalisation_sequence_disagreed")
+            return None
+        return fit
 
     def _tentative(self, kf: Keyframe, placement: Placement, confirmed: bool) -> None:
         floor = self.p.tentative_sigma_floor_m
@@ -367,15 +439,18 @@ class Relocaliser:
                 **self._slide(fit, src, xy, cand, weight, best_support),
             },
         )
+        ids = np.asarray(with_cand)[used]
+        session_ids = np.asarray([self._ids[n] for n in ids])
+        placement = Placement(
+            fit, session_ids, src, dst, w, best_support, rival_support, len(with_cand), cov
+        )
+        self._fit = placement
+        self._failed = {name for name, ok in tests.items() if not ok}
         failed = next((name for name, ok in tests.items() if not ok), None)
         if failed is not None:
             self._count(_FAILURE_COUNTER[failed])
             return None
-        ids = np.asarray(with_cand)[used]
-        session_ids = np.asarray([self._ids[n] for n in ids])
-        return Placement(
-            fit, session_ids, src, dst, w, best_support, rival_support, len(with_cand), cov
-        )
+        return placement
 
     def _slide(
         self,

@@ -211,6 +211,27 @@ def trace_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None
     return out
 
 
+def sequence_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None]:
+    """Per step of result.relocalisation_trace, how far (m) the sequence filter's mode
+    (relocalisation.method sequence) lay from the truth of the latest keyframe (None: no
+    filter or no ground truth there)."""
+    fit = map_to_ground_truth(result)
+    out: list[float | None] = [None] * len(result.relocalisation_trace)
+    if fit is None or not result.keyframes:
+        return out
+    first_id = result.keyframes[0].id
+    gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
+    for k, step in enumerate(result.relocalisation_trace):
+        n = step.keyframe_id - first_id
+        if "sequence_x" not in step.measures or not 0 <= n < len(gt_kf):
+            continue
+        if not np.isfinite(gt_kf[n]).all():
+            continue
+        at = fit.apply(np.array([[step.measures["sequence_x"], step.measures["sequence_y"]]]))[0]
+        out[k] = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1])
+    return out
+
+
 def placement_trace(result: PipelineResult, gt_kf: np.ndarray) -> dict[str, float | None]:
     """Where a session's travel went before it was placed (from result.relocalisation_trace):
     the travel (m) at which the relocaliser's best fit first put the latest keyframe within
