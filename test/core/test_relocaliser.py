@@ -296,5 +296,7 @@ def test_method_sequence_forgets_the_session_on_a_new_one():
     reloc = make(route, method="sequence")
     assert run_session(reloc, route[:, :2], route[:25]) is not None
     reloc.start_session()
+    # the filter starts again (a fingerprint can concentrate it, but the fit's tests still
+    # need min_travel_m of matched path)
     assert run_session(reloc, route[:, :2], route[:5]) is None
-    assert reloc.trace[0].measures["sequence_mass"] < 0.5
+    assert len(reloc.trace) == 5

@@ -34,6 +34,13 @@ The best fits of the keyframe before join the hypotheses, so a placement does no
 on the candidates of the latest keyframes alone.
 The result is a `LoopClosure` from the map keyframe nearest to where the latest keyframe is
 placed to that keyframe, so the backend relocalises on it like on any inter-session closure.
+
+`relocalisation.method: sequence` (not the default; docs/maps.md has its measurement) feeds
+every keyframe to a histogram filter over the map (core/sequence_filter.py) instead, and
+takes the fit once the filter's posterior is concentrated where the fit puts the latest
+keyframe and the fit passes its geometric tests (inliers, travel, spread, residual): the
+filter stands in for the similarity bar, the ambiguity ratio, the latest keyframe's match
+and the confirmation.
 """
 
 from __future__ import annotations
