@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from wifi_loop_closure.core.stamps import StampGuard
+from wifi_loop_closure.core.stamps import QUARANTINE_LIMIT, StampGuard
 
 
 def feed(guard, samples, clock=None):
@@ -132,3 +132,28 @@ def test_a_stream_that_lags_behind_the_others_is_no_jump():
     got, starts = feed(g, samples)
     assert starts == [] and len(got) == len(samples)
     assert g.counters == {}
+
+
+def test_a_jump_back_whose_first_sample_overtook_the_old_sessions_last_loses_nothing():
+    """A looped replay on a loaded node: the new pass's first scan arrives before the old
+    pass's last odometry. The confirmation that follows still releases that scan."""
+    g = StampGuard(max_jump_s=10.0, confirmations=5)
+    feed(g, stream(1000.0, 195))  # odometry to 1019.4
+    late = stream(1019.5, 5)  # the old pass's last odometry, behind the new pass's first scan
+    new = stream(1000.0, 20)
+    got, starts = feed(g, [("fingerprint", 1000.5)] + late + new)
+    assert starts == [5] and got[:5] == [t for _, t in late]
+    assert sorted(got[5:]) == sorted([1000.5] + [t for _, t in new])
+    assert g.counters == {"stamp_jumps_new_session": 1}
+
+
+def test_stray_samples_kept_for_a_jump_are_bounded():
+    g = StampGuard(max_jump_s=30.0, confirmations=3)
+    samples = []
+    for k in range(2 * QUARANTINE_LIMIT):
+        samples += stream(100.0 + 0.5 * k, 2)
+        samples.append(("fingerprint", 9e5))  # a source stuck on one far stamp
+    got, starts = feed(g, samples)
+    assert starts == [] and len(got) == 4 * QUARANTINE_LIMIT
+    assert len(g._quarantine) == QUARANTINE_LIMIT
+    assert g.counters == {"fingerprint_stamp_ahead": 2 * QUARANTINE_LIMIT}

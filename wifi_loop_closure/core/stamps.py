@@ -13,7 +13,10 @@ scanner quiet for minutes is not a jump while odometry keeps the reference movin
   `max_jump_s`), the stream really jumped (a new bag, a clock reset, a replay that looped):
   the guard says so, the caller starts a new session, and the quarantined samples are
   released to it (not lost, and no longer counted as ignored). An accepted sample in
-  between resets that evidence: an old stream still alive beside one stray sample. After a
+  between restarts the count (an old stream still alive beside stray samples is no jump) but
+  keeps what is quarantined, the newest `QUARANTINE_LIMIT`: under load a topic's last samples
+  of the old session arrive after the first ones of the new, and a confirmation that
+  follows still releases those first ones (a looped replay lost its first scan). After a
   jump, samples that still belong to the session that ended (a topic that lagged behind the
   jump) are dropped and counted (`fingerprint_stamp_previous_session`): they can neither join
   the new session nor be taken for a jump back.
@@ -40,6 +43,9 @@ T = TypeVar("T")
 
 # Counted when a confirmed jump starts a session: an event of the stream, not a skipped input.
 NEW_SESSION = "stamp_jumps_new_session"
+
+# Quarantined samples kept for a jump that may still be confirmed; older ones stay ignored.
+QUARANTINE_LIMIT = 256
 
 
 @dataclass
@@ -69,6 +75,7 @@ class StampGuard(Generic[T]):
         self._newest: dict[str, float] = {}  # per stream, its newest accepted stamp
         self._previous: float | None = None  # the reference when the last session ended
         self._quarantine: list[tuple[str, str, float, T]] = []  # (stream, counter, stamp, item)
+        self._in_a_row = 0  # quarantined since the last accepted sample: the jump's evidence
         self.counters: dict[str, int] = {}
         self.sessions_started = 0
 
@@ -98,7 +105,7 @@ class StampGuard(Generic[T]):
         ):
             self.reference = max(self.reference, stamp)
             self._newest[stream] = max(own, stamp) if own is not None else stamp
-            self._quarantine.clear()  # the old stream is alive: the quarantine stays ignored
+            self._in_a_row = 0  # the old stream is alive: no jump yet
             return Admitted([item])
         if clock is not None and math.isfinite(clock) and abs(stamp - clock) <= self.max_jump_s:
             return self._new_session(stamp, [item])
@@ -111,9 +118,12 @@ class StampGuard(Generic[T]):
         counter = f"{stream}_stamp_{'ahead' if offset > 0 else 'behind'}"
         if self._quarantine and abs(stamp - self._quarantine[-1][2]) > self.max_jump_s:
             self._quarantine.clear()  # not the same new timeline as the ones before
+            self._in_a_row = 0
         self._quarantine.append((stream, counter, stamp, item))
+        del self._quarantine[:-QUARANTINE_LIMIT]
+        self._in_a_row += 1
         self._count(counter, 1)
-        if len(self._quarantine) >= self.confirmations:
+        if self._in_a_row >= self.confirmations:
             for _, c, _, _ in self._quarantine:
                 self._count(c, -1)
             items = [q[3] for q in self._quarantine]
@@ -129,6 +139,7 @@ class StampGuard(Generic[T]):
         self.reference = reference
         self._newest.clear()  # the streams' own pasts belong to the session that ended
         self._quarantine.clear()
+        self._in_a_row = 0
         self.sessions_started += 1
         self._count(NEW_SESSION, 1)
         return Admitted(items, new_session=True)
