@@ -47,7 +47,7 @@ from .relocaliser import Placement, Relocaliser, nearest_map_keyframe, placement
 from .similarity import SimilarityModel
 from .thresholds import ADAPTIVE, AdaptiveThresholds
 from .types import Keyframe, LoopClosure
-from .verification import SequenceVerifier, compose, inverse
+from .verification import SequenceVerifier, _compose, _inverse, compose
 from .yaw_anchor import YawAnchors
 
 # Sessions are laid end to end on the candidate index's travel axis with this gap between
@@ -94,20 +94,27 @@ class _Suppressor:
         predicts c as inv(P_cf) P_gf Z_g inv(P_gt) P_ct. Over <= r keyframes odometry is
         precise, so the closures of one true revisit agree; a look-alike stands alone."""
         kf = self.keyframes
-        pose = {k: kf[k].pose.as_array() for c in group for k in (c.from_id, c.to_id)}
-        z = np.array([[c.dx, c.dy, c.dyaw] for c in group])
+        pose = {
+            k: (float(kf[k].pose.x), float(kf[k].pose.y), float(kf[k].pose.yaw))
+            for c in group
+            for k in (c.from_id, c.to_id)
+        }
         n = len(group)
         # each closure as a map-free "pose of to in the frame of from", moved to a common
         # reference: A_g = P_gf Z_g inv(P_gt) is the frame correction it implies (T in
         # verification); two closures agree when their corrections move c.to alike.
+        # (SE(2) on float tuples: the arithmetic of compose/inverse, n^2 times per group)
         corr = [
-            compose(compose(pose[c.from_id], z[m]), inverse(pose[c.to_id]))
-            for m, c in enumerate(group)
+            _compose(
+                _compose(pose[c.from_id], (float(c.dx), float(c.dy), float(c.dyaw))),
+                _inverse(pose[c.to_id]),
+            )
+            for c in group
         ]
         out = np.zeros(n, dtype=int)
         for a, c in enumerate(group):
             pt = pose[c.to_id]
-            moved = np.array([compose(corr[g], pt)[:2] for g in range(n)])
+            moved = np.array([_compose(corr[g], pt)[:2] for g in range(n)])
             out[a] = int((np.linalg.norm(moved - moved[a], axis=1) <= self.agreement_m).sum())
         return out
 

@@ -66,11 +66,11 @@ class OdometryBuffer:
         return self._d[-1] if self._d else 0.0
 
     def add(self, s: OdometrySample) -> bool:
-        try:
-            vals = tuple(float(v) for v in (s.stamp, s.x, s.y, s.yaw))
+        try:  # once per sample (50-100 Hz): no generator expressions
+            vals: tuple[float, ...] = (float(s.stamp), float(s.x), float(s.y), float(s.yaw))
         except (TypeError, ValueError):
             vals = (math.nan,)
-        if not all(math.isfinite(v) for v in vals):
+        if not all(map(math.isfinite, vals)):
             self._count("odom_not_finite")
             return False
         if self._t and s.stamp <= self._t[-1]:

@@ -69,25 +69,25 @@ class ReorderBuffer:
 
     def offer(self, event: Event) -> Offered:
         """Judge (with the guard, if any), order and release; never raises on a late event."""
-        out = Offered()
-        items, new_session = [event], False
+        # once per message of a bag (~40 per second of data): plain locals, one Offered
+        items, new_session, offset_s = [event], False, 0.0
         if self.guard is not None:
             a = self.guard.offer(STREAM[type(event)], event.stamp, event)
-            out.offset_s = a.offset_s
             if a.outlier is not None:
-                out.outlier = a.outlier
-                return out
-            items, new_session = a.items, a.new_session
+                return Offered([], [], a.outlier, a.offset_s)
+            items, new_session, offset_s = a.items, a.new_session, a.offset_s
+        released: list[Event] = []
+        late: list[Event] = []
         if new_session:
-            out.released += self.flush()
-            out.released.append(SessionStartEvent(min(e.stamp for e in items), out.offset_s))
+            released += self.flush()
+            released.append(SessionStartEvent(min(e.stamp for e in items), offset_s))
             self.newest = self.last_released = -math.inf
         for e in items:
             if self.is_late(e):
-                out.late.append(e)
+                late.append(e)
             else:
-                out.released += self.push(e)
-        return out
+                released += self._push(e)
+        return Offered(released, late, None, offset_s)
 
     def is_late(self, event: Event) -> bool:
         return event.stamp < self.last_released
@@ -98,12 +98,19 @@ class ReorderBuffer:
             raise ValueError(
                 f"event at {event.stamp} is older than the last released ({self.last_released})"
             )
-        heapq.heappush(self._heap, (event.stamp, priority(event), self._seq, event))
+        return self._push(event)
+
+    def _push(self, event: Event) -> list[Event]:
+        stamp = event.stamp
+        heap = self._heap
+        heapq.heappush(heap, (stamp, _PRIORITY[type(event)], self._seq, event))
         self._seq += 1
-        self.newest = max(self.newest, event.stamp)
+        if stamp > self.newest:  # max(newest, stamp), NaN included
+            self.newest = stamp
+        until = self.newest - self.window_s
         out: list[Event] = []
-        while self._heap and self._heap[0][0] <= self.newest - self.window_s:
-            item = heapq.heappop(self._heap)
+        while heap and heap[0][0] <= until:
+            item = heapq.heappop(heap)
             self.last_released = item[0]
             out.append(item[3])
         return out
