@@ -107,6 +107,7 @@
       loop_extra_iterations: 1
       update_every_keyframes: 20
       loop_update_every_keyframes: 200
+      loop_spacing_m: 0.0
       relinearize_threshold: 0.1
       relinearize_skip: 1
       max_pending_closures: 100

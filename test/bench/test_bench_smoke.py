@@ -260,3 +260,10 @@ def test_relocalisation_smoke(tmp_path):
     assert row["relocalised"] is True and row["relocalisation_error_m"] < 3.0
     assert d["aggregates"]["sim"]["cases"] == 1
     assert (tmp_path / "relocalisation.md").read_text().startswith("## Per dataset")
+
+
+def test_backend_replay_smoke(tmp_path):
+    d = _smoke("backend_replay.py", tmp_path, "--set", "backend.loop_spacing_m=5", timeout=300)
+    assert d["keyframes"] > 20 and d["counters"]["isam_updates"] > 0
+    assert d["cliques"] > 0 and d["tree_nnz"] > 0 and d["ate_m"] is not None
+    assert d["set"] == {"backend.loop_spacing_m": 5}

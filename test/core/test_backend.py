@@ -632,3 +632,47 @@ def test_closures_the_estimate_satisfies_wait_for_loop_update_every_keyframes(dr
         b.iterate(3)
     a, b = each.optimized_array()[1], backend.optimized_array()[1]
     assert np.max(np.hypot(*(a[:, :2] - b[:, :2]).T)) < 0.01
+
+
+def test_closures_of_a_stretch_already_tied_are_thinned_unless_they_disagree(drift):
+    """backend.loop_spacing_m (issue 15 §5): once a loop factor ties a stretch of the pass, a
+    closure from within that distance of its newer keyframe that the map already satisfies
+    adds no factor ('thinned': not in the graph, still a known pair); one that disagrees, or
+    one beyond the spacing, is added. Off (0), every closure is added."""
+    odom, trav = drift
+    kfs = keyframes(odom, trav)
+
+    def loose(i: int, j: int) -> LoopClosure:
+        return true_closure(TRUTH, i, j, sigma_xy=5.0, sigma_yaw=0.3)
+
+    def fed(spacing: float) -> tuple[PoseGraphBackend, list[str]]:
+        cfg = {**HONEST, "backend.loop_spacing_m": spacing}
+        backend = PoseGraphBackend(Config(cfg).section("backend"))
+        statuses = []
+        for kf in kfs[:200]:
+            backend.add_keyframe(kf)
+            if kf.id == 160:
+                statuses.append(backend.add_loop_closure(true_closure(TRUTH, 0, 160)))
+            if kf.id == 180:
+                backend.flush()  # the first closure in the map: the next ones agree with it
+            if kf.id in (182, 186, 195):
+                statuses.append(backend.add_loop_closure(loose(kf.id - 160, kf.id)))
+            if kf.id == 184:  # 2 m from keyframe 182's factor, but 15 m off the map
+                lc = loose(24, 184)
+                wrong = LoopClosure(24, 184, 0.0, 0.0, lc.dx + 15.0, lc.dy, lc.dyaw, lc.covariance)
+                statuses.append(backend.add_loop_closure(wrong))
+        return backend, statuses
+
+    backend, statuses = fed(5.0)
+    assert statuses == ["added", "added", "added", "thinned", "added"]
+    assert backend.counters["loops_thinned"] == 1
+    assert [(c.from_id, c.to_id) for c in backend.closures_in_graph] == [
+        (0, 160),
+        (22, 182),
+        (24, 184),
+        (35, 195),
+    ]
+    assert backend.add_loop_closure(loose(26, 186)) == "duplicate"
+    off, statuses = fed(0.0)
+    assert statuses == ["added"] * 5
+    assert len(off.closures_in_graph) == 5

@@ -62,6 +62,9 @@ HELD = "held_until_relocalised"
 RELOCALISED = "relocalised"
 # a closure touching an earlier session that never relocalised: nowhere to put it
 REJECTED_UNANCHORED = "rejected_unanchored_session"
+# a closure that the map already satisfies, from a stretch of a pass that a loop factor ties
+# already (backend.loop_spacing_m): it adds no factor (it is still published and counted)
+THINNED = "thinned"
 
 
 class CovarianceError(ValueError):
@@ -184,6 +187,8 @@ class PoseGraphBackend:
         # moved just as a settling iteration would (an offline run reads only at its end).
         self._unsettled = 0
         self._pairs: set[tuple[int, int]] = set()  # loop pairs added or pending, unordered
+        # Each keyframe's partners in the loop factors of the graph (backend.loop_spacing_m).
+        self._loop_partners: dict[int, list[int]] = {}
         self._pending: list[_Pending] = []
         # The odometry noise scale lambda (backend.odom_noise_scale): estimated from the
         # closures' innovations; applied by weighing every loop factor by 1/lambda (and its
@@ -588,13 +593,45 @@ class PoseGraphBackend:
             if pending:
                 self._batch = gtsam.NonlinearFactorGraph()
             return RELOCALISED
+        agrees = self._agrees_with_estimate(lc, cov) if self._checks_agreement() else None
+        if agrees and self._next_to_a_loop(lc.from_id, lc.to_id):
+            self._observe_innovation(lc)  # the odometry's noise scale still learns from it
+            return THINNED
         if self._batch is not None:  # add_loop_closures: one update for all of them
-            self._add_loop_factor(self._batch, lc, cov)
+            self._add_loop_factor(self._batch, lc, cov, agrees)
             return ADDED
         graph = gtsam.NonlinearFactorGraph()
-        self._add_loop_factor(graph, lc, cov)
+        self._add_loop_factor(graph, lc, cov, agrees)
         self._hold(graph, gtsam.Values(), loops=1)
         return ADDED
+
+    def _checks_agreement(self) -> bool:
+        waits = self._p.loop_update_every_keyframes and self._p.update_every_keyframes > 1
+        return bool(waits or self._p.loop_spacing_m > 0.0)
+
+    def _next_to_a_loop(self, a: int, b: int) -> bool:
+        """A loop factor in the graph already ties a keyframe within backend.loop_spacing_m
+        travelled of the newer of `a` and `b` (its own session): this stretch of the pass is
+        in the map already."""
+        spacing = self._p.loop_spacing_m
+        if spacing <= 0.0:
+            return False
+        return any(self._loop_partners.get(k) for k in self._near(max(a, b), spacing))
+
+    def _near(self, kf_id: int, spacing: float) -> list[int]:
+        """Keyframes of kf_id's session in the graph within `spacing` travelled of it, by the
+        ids around it (a session's ids are consecutive, up to gaps)."""
+        travelled, session = self._travelled, self._session_of
+        if kf_id not in travelled:
+            return []
+        t0, s0 = travelled[kf_id], session[kf_id]
+        out = [kf_id]
+        for step in (-1, 1):
+            k = kf_id + step
+            while k in travelled and session[k] == s0 and abs(travelled[k] - t0) <= spacing:
+                out.append(k)
+                k += step
+        return out
 
     def _route_ready(self, items: list[_Pending]) -> None:
         for item in items:
@@ -605,15 +642,25 @@ class PoseGraphBackend:
                 self._pairs.discard((min(c.from_id, c.to_id), max(c.from_id, c.to_id)))
 
     def _add_loop_factor(
-        self, graph: gtsam.NonlinearFactorGraph, lc: LoopClosure, cov: np.ndarray
+        self,
+        graph: gtsam.NonlinearFactorGraph,
+        lc: LoopClosure,
+        cov: np.ndarray,
+        agrees: bool | None = None,
     ) -> None:
+        """`agrees`: _agrees_with_estimate's answer when the caller has it already."""
         rel = lc.relative_pose
         graph.add(
             gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), self._loop_noise(cov))
         )
         waits = self._p.loop_update_every_keyframes and self._p.update_every_keyframes > 1
-        if waits and not self._agrees_with_estimate(lc, cov):
-            self._moving_loop = True
+        if waits:
+            if agrees is None:
+                agrees = self._agrees_with_estimate(lc, cov)
+            if not agrees:
+                self._moving_loop = True
+        self._loop_partners.setdefault(lc.from_id, []).append(lc.to_id)
+        self._loop_partners.setdefault(lc.to_id, []).append(lc.from_id)
         # The chain stays fresh until the closure reaches iSAM2 (iterate() then marks it).
         self._graph.loops.append(Edge(lc.from_id, lc.to_id, rel, cov))
         self.closures_in_graph.append(lc)
@@ -810,7 +857,9 @@ class PoseGraphBackend:
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, settle: bool = False
     ) -> None:
         assert self._est_id is not None  # the graph has a keyframe
-        if settle:
+        # An update owed a settling iteration is one: it relinearises what moved, whatever
+        # relinearize_skip says (the robust kernel's weights move with the linearisation).
+        if settle or self._unsettled:
             res = self._isam.update(graph, values, self._settle)
         else:
             res = self._isam.update(graph, values)

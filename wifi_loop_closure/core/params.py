@@ -917,16 +917,36 @@ class BackendParams(Section):
         0,
         100000,
     )
+    loop_spacing_m: float = param(
+        0.0,
+        "A loop closure that the current estimate already satisfies (as for "
+        "loop_update_every_keyframes) adds no factor when a loop factor in the graph already "
+        "ties a keyframe within this distance travelled of the closure's newer keyframe: "
+        "status 'thinned'. It is still published and still informs the odometry noise "
+        "scale. Each closure between laps adds fill-in to iSAM2's Bayes tree, whose memory "
+        "grows faster than the keyframes on a lapped session; thinning trades some of the "
+        "map's accuracy for it (docs/performance.md). 0: every closure adds a factor.",
+        0.0,
+        1000.0,
+    )
     relinearize_threshold: float = param(
         0.1,
-        "iSAM2 relinearisation threshold on the tangent-space delta (GTSAM's default); "
-        "smaller values come closer to a batch solve at a higher cost per closure.",
+        "iSAM2 relinearises a variable once its tangent-space delta (m, m, rad) exceeds "
+        "this (GTSAM's default); each relinearisation re-eliminates it and everything above "
+        "it in the Bayes tree, which on a long lapped session reaches the large cliques "
+        "where the laps meet. Smaller values come closer to a batch solve at a higher cost "
+        "per update; 0.2 cut iSAM2's work by a quarter but settled 20 cm from batch LM on "
+        "16 m of drift (docs/performance.md).",
         1e-06,
         10.0,
     )
     relinearize_skip: int = param(
         1,
-        "iSAM2 relinearize every N updates.",
+        "iSAM2 checks which variables to relinearise every N updates; an update owed a "
+        "settling iteration (loop_extra_iterations), iterate() and the end of a run "
+        "relinearise regardless. 10 (GTSAM's default) cut iSAM2's work on the simulated 4 h "
+        "session by 38 %, but after 30 m of drift with a tight kernel it left true closures "
+        "discounted (docs/performance.md).",
         1,
         1000,
     )
