@@ -55,7 +55,7 @@
       spacing_per_place: false
       max_yaw_sigma_rad: 0.087
       yaw_budget_rad: 0.0
-      yaw_anchor_max_sigma_rad: 0.0
+      yaw_anchor_max_sigma_rad: 0.1396
       yaw_anchor_agreement_rad: 0.052
       yaw_anchor_min_agreeing: 4
       yaw_anchor_min_offset_keyframes: 10

@@ -251,8 +251,16 @@ def test_yaw_check_runs_before_the_backward_alignment():
     passed = counting(verifier(diagonal_sims()))
     assert passed.verify(kfs, I, J).accepted and len(calls) == 2  # forward and backward
     calls.clear()
-    # an impossible yaw limit and an impossible forward-backward tolerance: both would fail
-    tight = counting(verifier(diagonal_sims(), max_yaw_sigma_rad=1e-6, max_fb_translation_m=0.0))
+    # an impossible yaw limit (and anchored cap) and an impossible forward-backward
+    # tolerance: both would fail
+    tight = counting(
+        verifier(
+            diagonal_sims(),
+            max_yaw_sigma_rad=1e-6,
+            yaw_anchor_max_sigma_rad=2e-6,
+            max_fb_translation_m=0.0,
+        )
+    )
     v = tight.verify(kfs, I, J)
     assert not v.accepted and v.reason == YAW_UNCERTAIN and len(calls) == 1
 

@@ -32,7 +32,8 @@ def anchors(**params) -> YawAnchors:
 
 def test_the_verifier_carries_a_closure_rejected_for_its_yaw_alone():
     kfs = keyframes(straight())
-    off = verifier(diagonal_sims(), max_yaw_sigma_rad=1e-6).verify(kfs, I, J)
+    off = verifier(diagonal_sims(), max_yaw_sigma_rad=1e-6, yaw_anchor_max_sigma_rad=0.0)
+    off = off.verify(kfs, I, J)
     assert (off.accepted, off.reason, off.tentative, off.closure) == (
         False,
         YAW_UNCERTAIN,
@@ -147,7 +148,7 @@ def test_without_anchors_uncertain_closures_never_publish():
 
 
 def test_anchoring_leaves_the_certain_closures_as_they_were():
-    _, plain = _detect({})
+    _, plain = _detect({"verification.yaw_anchor_max_sigma_rad": 0.0})
     det, anchored = _detect({"verification.yaw_anchor_max_sigma_rad": 0.14})
     assert "yaw_anchored" in det.counters
     key = [(c.from_id, c.to_id) for c in plain]

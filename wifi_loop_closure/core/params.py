@@ -562,14 +562,14 @@ class VerificationParams(Section):
         10.0,
     )
     yaw_anchor_max_sigma_rad: float = param(
-        0.0,
+        0.1396,
         "If > max_yaw_sigma_rad, a closure whose yaw standard deviation lies between the "
         "two is not rejected but held until an anchor agrees with it: a verified closure "
         "within max_yaw_sigma_rad, yaw_anchor_min_offset_keyframes to "
         "yaw_anchor_max_offset_keyframes ids away at one end (so that their windows share "
         "at most half their scans and their yaw errors are independent), which, carried "
         "along the odometry, predicts its yaw within yaw_anchor_agreement_rad and its "
-        "position within nms_agreement_m (core/yaw_anchor.py). 0: off.",
+        "position within nms_agreement_m (core/yaw_anchor.py). 0.1396 = 8 deg; 0: off.",
         0.0,
         10.0,
     )
