@@ -393,12 +393,20 @@ class SequenceVerifier:
         pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
         sc0, sc1 = float(fit.src_centroid[0]), float(fit.src_centroid[1])
 
+        ix, iy, iyaw = inv_i
+        ci, si = math.cos(iyaw), math.sin(iyaw)
+        xj, yj, yawj = pose_j
+
         def relative(theta: float, c0: float, c1: float) -> tuple[float, float, float]:
             # T(x) = R(theta)(x - sc) + c: parameters whose errors are uncorrelated. In
-            # floats: the numeric Jacobian calls this 7 times per candidate.
+            # floats: the numeric Jacobian calls this 7 times per candidate, so the two
+            # compositions inv_i o (T o pose_j) are written out (_compose's operations in
+            # its order; T's yaw is theta, inv_i's cos/sin are the same every time)
             ct, st = math.cos(theta), math.sin(theta)
-            t = (c0 - (ct * sc0 - st * sc1), c1 - (st * sc0 + ct * sc1), theta)
-            return _compose(inv_i, _compose(t, pose_j))
+            tx, ty = c0 - (ct * sc0 - st * sc1), c1 - (st * sc0 + ct * sc1)
+            ux, uy = tx + ct * xj - st * yj, ty + st * xj + ct * yj
+            uyaw = wrap_angle(theta + yawj)
+            return (ix + ci * ux - si * uy, iy + si * ux + ci * uy, wrap_angle(iyaw + uyaw))
 
         theta0, c0 = fit.angle, fit.dst_centroid
         rel = relative(theta0, c0[0], c0[1])
