@@ -282,7 +282,7 @@ class SequenceVerifier:
         q = (s_cols[:, :, None] * src_xy[cols]).sum(axis=1) / s_sum[:, None]
         w = s_sum / np.count_nonzero(s_cols > 0, axis=1)  # mean similarity used
         p = dst_xy[has]
-        if float(w.sum()) / m < self.min_mean_match_sim:  # w.mean()
+        if (float(w.sum()) / m if m else math.nan) < self.min_mean_match_sim:  # w.mean()
             return _Alignment(WEAK_MATCHES, m=m)
         fit = fit_rigid_2d_unchecked(q, p, w)
         if self.inlier_residual > 0:
@@ -306,7 +306,7 @@ class SequenceVerifier:
         spread = math.sqrt(float(wn @ ((q - fit.src_centroid) ** 2).sum(axis=1)))
         if spread < self.min_spread:
             return _Alignment(DEGENERATE, m=m)
-        mean_res = float(fit.residuals.sum()) / m  # fit.residuals.mean()
+        mean_res = float(fit.residuals.sum()) / m if m else math.nan  # .mean()
         if not mean_res < self.max_residual:
             return _Alignment(RESIDUAL, fit=fit, m=m, mean_res=mean_res)
         return _Alignment("", fit, q, p, wn, cols, s_cols, m, mean_res)
