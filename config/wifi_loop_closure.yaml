@@ -55,11 +55,11 @@
       spacing_per_place: false
       max_yaw_sigma_rad: 0.087
       yaw_budget_rad: 0.0
-      yaw_anchor_max_sigma_rad: 0.1396
-      yaw_anchor_agreement_rad: 0.052
+      yaw_anchor_max_sigma_rad: 0.2094
+      yaw_anchor_agreement_rad: 0.035
       yaw_anchor_min_agreeing: 4
       yaw_anchor_min_offset_keyframes: 10
-      yaw_anchor_max_offset_keyframes: 30
+      yaw_anchor_max_offset_keyframes: 40
       cov_floor_yaw_rad: 0.01
       nms_radius_keyframes: 10
       nms_agreement_m: 1.5

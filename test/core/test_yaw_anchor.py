@@ -74,10 +74,10 @@ def test_an_anchor_of_the_same_revisit_releases_a_tentative_closure():
     "anchor_ids, yaw_off, released",
     [
         ((65, 163), 0.0, True),
-        ((65, 163), 0.04, True),  # 2.3 deg: within the 3 deg agreement
-        ((65, 163), 0.07, False),  # 4 deg: a different yaw
+        ((65, 163), 0.03, True),  # 1.7 deg: within the 2 deg agreement
+        ((65, 163), 0.05, False),  # 2.9 deg: a different yaw
         ((54, 155), 0.0, False),  # 5 ids away: windows share most scans, not independent
-        ((90, 190), 0.0, False),  # 40 ids away: beyond the odometry it may be carried over
+        ((95, 195), 0.0, False),  # 45 ids away: beyond the odometry it may be carried over
     ],
 )
 def test_the_anchor_must_agree_in_yaw_and_lie_at_an_independent_offset(
@@ -159,3 +159,27 @@ def test_anchoring_leaves_the_certain_closures_as_they_were():
         if (c.from_id, c.to_id) not in key:  # a filled gap: windows apart from the others
             assert all(abs(c.to_id - t) > w or abs(c.from_id - f) > w for f, t in key)
     assert plain  # the world has a revisit
+
+
+@pytest.mark.parametrize("sessions, held", [((0, 0), True), ((0, 1), False)])
+def test_closures_between_sessions_are_not_held_for_an_anchor(monkeypatch, sessions, held):
+    # between sessions the map side's poses are the map's estimates and relocalisation has
+    # its own consensus: a yaw-uncertain closure there is rejected as without anchoring
+    from wifi_loop_closure.core.verification import Verification
+
+    det = LoopClosureDetector(Config())
+    kfs = _line_keyframes(100)
+    for k in kfs:
+        k.session = sessions[0] if k.id < 50 else sessions[1]
+    det.keyframes.extend(kfs)
+    c = _closure(kfs, 10, 80, CORRECTION, 1.0)
+    monkeypatch.setattr(det, "_window_block", lambda ids: None)
+    monkeypatch.setattr(det, "session_span", lambda k: range(0, 100))
+    monkeypatch.setattr(
+        det.verifier,
+        "verify",
+        lambda *a, **k: Verification(False, YAW_UNCERTAIN, c, tentative=True),
+    )
+    det._pending[80] = (np.array([10]), np.array([0.5]))
+    det._verify_upto(80)
+    assert (det._anchors.waiting == [c]) is held

@@ -546,7 +546,12 @@ class LoopClosureDetector:
                     self._count(v.reason)
                     if v.tentative:
                         assert v.closure is not None  # a tentative verification carries it
-                        self._add_anchored(self._anchors.add_tentative(v.closure, self.keyframes))
+                        # between sessions the map side's poses are the map's estimates, not
+                        # odometry, and relocalisation has its own consensus: no anchoring
+                        if not self.is_inter_session(v.closure):
+                            self._add_anchored(
+                                self._anchors.add_tentative(v.closure, self.keyframes)
+                            )
         decided = self._nms.decide(frontier)
         if self._anchors_on:
             self._anchors.expire(frontier)

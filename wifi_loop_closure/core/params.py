@@ -562,21 +562,21 @@ class VerificationParams(Section):
         10.0,
     )
     yaw_anchor_max_sigma_rad: float = param(
-        0.1396,
+        0.2094,
         "If > max_yaw_sigma_rad, a closure whose yaw standard deviation lies between the "
         "two is not rejected but held until an anchor agrees with it: a verified closure "
         "within max_yaw_sigma_rad, yaw_anchor_min_offset_keyframes to "
         "yaw_anchor_max_offset_keyframes ids away at one end (so that their windows share "
         "at most half their scans and their yaw errors are independent), which, carried "
         "along the odometry, predicts its yaw within yaw_anchor_agreement_rad and its "
-        "position within nms_agreement_m (core/yaw_anchor.py). 0.1396 = 8 deg; 0: off.",
+        "position within nms_agreement_m (core/yaw_anchor.py). 0.2094 = 12 deg; 0: off.",
         0.0,
         10.0,
     )
     yaw_anchor_agreement_rad: float = param(
-        0.052,
+        0.035,
         "With yaw_anchor_max_sigma_rad: how far (rad) the anchor's predicted yaw may be "
-        "from the held closure's. 0.052 = 3 deg.",
+        "from the held closure's. 0.035 = 2 deg.",
         0.0,
         10.0,
     )
@@ -597,7 +597,7 @@ class VerificationParams(Section):
         100000,
     )
     yaw_anchor_max_offset_keyframes: int = param(
-        30,
+        40,
         "With yaw_anchor_max_sigma_rad: an anchor lies at most this many ids away at both "
         "ends; a held closure waits until this many keyframes after its `to` are verified.",
         1,

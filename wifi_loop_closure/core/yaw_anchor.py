@@ -12,7 +12,7 @@ yaw within `yaw_anchor_agreement_rad` and in position within `nms_agreement_m`.
 Why the offset: neighbouring closures of one revisit share most of their window's scans,
 so their yaw errors are shared too (their disagreement does not show how honest the yaw is,
 docs/evaluation.md); an anchor whose windows overlap the tentative's by at most half brings
-an independent yaw, and over <= 30 keyframes the odometry's own yaw drift is small.
+an independent yaw, and over <= 40 keyframes (2 w) the odometry's own yaw drift is small.
 
 Online: a tentative closure waits until the frontier (the last keyframe whose candidates
 are verified) is past its `to` + the maximum offset, which no later anchor can reach; an
