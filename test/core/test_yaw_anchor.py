@@ -49,13 +49,17 @@ def test_the_verifier_carries_a_closure_rejected_for_its_yaw_alone():
     # above the anchored cap, or failing a later check, it is rejected as before
     capped = verifier(diagonal_sims(), max_yaw_sigma_rad=1e-6, yaw_anchor_max_sigma_rad=2e-6)
     assert not capped.verify(kfs, I, J).tentative
-    fb = verifier(
-        diagonal_sims(),
-        max_yaw_sigma_rad=1e-6,
-        yaw_anchor_max_sigma_rad=1.0,
-        max_fb_translation_m=0.0,
-    ).verify(kfs, I, J)
-    assert fb.reason == FORWARD_BACKWARD and not fb.tentative
+    # the forward-backward check: an anchor's agreement stands in for it by default
+    for skip, tentative in ((True, True), (False, False)):
+        fb = verifier(
+            diagonal_sims(),
+            max_yaw_sigma_rad=1e-6,
+            yaw_anchor_max_sigma_rad=1.0,
+            yaw_anchor_skip_forward_backward=skip,
+            max_fb_translation_m=0.0,
+        ).verify(kfs, I, J)
+        assert fb.tentative is tentative
+        assert fb.reason == (YAW_UNCERTAIN if skip else FORWARD_BACKWARD)
 
 
 def test_an_anchor_of_the_same_revisit_releases_a_tentative_closure():

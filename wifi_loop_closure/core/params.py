@@ -580,6 +580,13 @@ class VerificationParams(Section):
         0.0,
         10.0,
     )
+    yaw_anchor_skip_forward_backward: bool = param(
+        True,
+        "With yaw_anchor_max_sigma_rad: a held closure skips the forward-backward check, "
+        "which fits the same two windows both ways; the anchor's agreement, from windows "
+        "of its own through the odometry, is its consistency check. On IPIN most held "
+        "closures fail forward-backward (the revisit funnel).",
+    )
     yaw_anchor_min_agreeing: int = param(
         4,
         "With yaw_anchor_max_sigma_rad: anchored closures fill only the stretches where no "

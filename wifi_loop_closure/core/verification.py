@@ -151,6 +151,7 @@ class SequenceVerifier:
         self.max_yaw_sigma = p.max_yaw_sigma_rad
         self.yaw_budget = p.yaw_budget_rad
         self.anchored_max_yaw_sigma = p.yaw_anchor_max_sigma_rad
+        self.anchored_skip_fb = p.yaw_anchor_skip_forward_backward
         self.min_overlap_m = p.min_overlap_m
         self.min_overlap_pairs = p.min_overlap_pairs
         self.overlap_fraction = p.min_overlap_window_fraction
@@ -247,7 +248,8 @@ class SequenceVerifier:
             return Verification(
                 False, YAW_UNCERTAIN, fit=fwd.fit, matched_pairs=fwd.m, mean_residual_m=fwd.mean_res
             )
-        if self.forward_backward:
+        # a held closure gets its consistency check from an anchor's independent windows
+        if self.forward_backward and not (tentative and self.anchored_skip_fb):
             bwd = self._align(sims.T, pj, pi)  # T_ji, fitted from window j's side
             if bwd.reason or not self._consistent(fwd, bwd):
                 return Verification(
