@@ -58,7 +58,7 @@
       yaw_anchor_max_sigma_rad: 0.2094
       yaw_anchor_agreement_rad: 0.035
       yaw_anchor_skip_forward_backward: true
-      yaw_anchor_min_agreeing: 4
+      yaw_anchor_min_agreeing: 2
       yaw_anchor_min_offset_keyframes: 10
       yaw_anchor_max_offset_keyframes: 40
       cov_floor_yaw_rad: 0.01

@@ -588,11 +588,12 @@ class VerificationParams(Section):
         "closures fail forward-backward (the revisit funnel).",
     )
     yaw_anchor_min_agreeing: int = param(
-        4,
-        "With yaw_anchor_max_sigma_rad: anchored closures fill only the stretches where no "
-        "certain closure was verified, through their own NMS, which publishes nothing from"
-        " a stretch whose best one is agreed with by fewer than this many (as "
-        "min_agreeing_closures).",
+        2,
+        "With yaw_anchor_max_sigma_rad: anchored closures fill only the gaps the published "
+        "closures leave (none within window_size ids at both ends), through their own NMS, "
+        "which publishes nothing from a stretch whose best one is agreed with by fewer "
+        "than this many (as min_agreeing_closures; each of them also has an anchor's "
+        "independent agreement).",
         0,
         1000,
     )
