@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from wifi_loop_closure.core.alignment import RigidFit, fit_rigid_2d
+from wifi_loop_closure.core.relocaliser import TraceStep
+from wifi_loop_closure.core.types import Pose2
 from wifi_loop_closure.eval.closure_csv import CLOSURE_COLUMNS, closure_fields
 from wifi_loop_closure.eval.loop_metrics import relative_pose_errors
 from wifi_loop_closure.pipeline import PipelineResult
@@ -190,9 +193,14 @@ def tentative_errors(
 TRACE_TESTS = ("inliers", "latest", "travel", "similarity", "spread", "residual", "ambiguity")
 
 
-def trace_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None]:
-    """Per step of result.relocalisation_trace, how far (m) its best fit put the latest
-    keyframe from the truth (None: no fit or no ground truth there)."""
+def _step_errors(
+    result: PipelineResult,
+    gt_kf: np.ndarray,
+    where: Callable[[TraceStep, Pose2], tuple[float, float] | None],
+) -> list[float | None]:
+    """Per step of result.relocalisation_trace, how far (m) `where(step, latest keyframe's
+    odometry pose)` (a point in the map frame, or None) lies from the latest keyframe's truth,
+    in the ground truth's frame (None: no point or no ground truth there)."""
     fit = map_to_ground_truth(result)
     out: list[float | None] = [None] * len(result.relocalisation_trace)
     if fit is None or not result.keyframes:
@@ -201,35 +209,41 @@ def trace_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None
     gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
     for k, step in enumerate(result.relocalisation_trace):
         n = step.keyframe_id - first_id
-        if step.best is None or not 0 <= n < len(gt_kf) or not np.isfinite(gt_kf[n]).all():
+        if not 0 <= n < len(gt_kf) or not np.isfinite(gt_kf[n]).all():
             continue
-        kf = result.keyframes[n].pose
-        angle, tx, ty = step.best
-        c, s = math.cos(angle), math.sin(angle)
-        at = fit.apply(np.array([[c * kf.x - s * kf.y + tx, s * kf.x + c * kf.y + ty]]))[0]
+        point = where(step, result.keyframes[n].pose)
+        if point is None:
+            continue
+        at = fit.apply(np.array([point]))[0]
         out[k] = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1])
     return out
+
+
+def _best_fit_point(step: TraceStep, kf: Pose2) -> tuple[float, float] | None:
+    if step.best is None:
+        return None
+    angle, tx, ty = step.best
+    c, s = math.cos(angle), math.sin(angle)
+    return c * kf.x - s * kf.y + tx, s * kf.x + c * kf.y + ty
+
+
+def _sequence_mode(step: TraceStep, _kf: Pose2) -> tuple[float, float] | None:
+    if "sequence_x" not in step.measures:
+        return None
+    return step.measures["sequence_x"], step.measures["sequence_y"]
+
+
+def trace_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None]:
+    """Per step of result.relocalisation_trace, how far (m) its best fit put the latest
+    keyframe from the truth (None: no fit or no ground truth there)."""
+    return _step_errors(result, gt_kf, _best_fit_point)
 
 
 def sequence_errors(result: PipelineResult, gt_kf: np.ndarray) -> list[float | None]:
     """Per step of result.relocalisation_trace, how far (m) the sequence filter's mode
     (relocalisation.method sequence) lay from the truth of the latest keyframe (None: no
     filter or no ground truth there)."""
-    fit = map_to_ground_truth(result)
-    out: list[float | None] = [None] * len(result.relocalisation_trace)
-    if fit is None or not result.keyframes:
-        return out
-    first_id = result.keyframes[0].id
-    gt_kf = np.asarray(gt_kf, dtype=float).reshape(-1, 3)
-    for k, step in enumerate(result.relocalisation_trace):
-        n = step.keyframe_id - first_id
-        if "sequence_x" not in step.measures or not 0 <= n < len(gt_kf):
-            continue
-        if not np.isfinite(gt_kf[n]).all():
-            continue
-        at = fit.apply(np.array([[step.measures["sequence_x"], step.measures["sequence_y"]]]))[0]
-        out[k] = math.hypot(at[0] - gt_kf[n, 0], at[1] - gt_kf[n, 1])
-    return out
+    return _step_errors(result, gt_kf, _sequence_mode)
 
 
 def placement_trace(result: PipelineResult, gt_kf: np.ndarray) -> dict[str, float | None]:
