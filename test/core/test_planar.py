@@ -5,6 +5,8 @@ from types import SimpleNamespace as Q
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from wifi_loop_closure.core import planar
 from wifi_loop_closure.core.types import Pose2
@@ -27,6 +29,18 @@ def test_between_inverts_compose():
     assert planar.wrap_angle(back.yaw - b.yaw) == pytest.approx(0.0, abs=1e-12)
     ident = planar.compose(a, planar.inverse(a))
     assert (ident.x, ident.y, ident.yaw) == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+
+
+_coord = st.floats(-1e4, 1e4)
+_yaw = st.floats(-10.0, 10.0)
+
+
+@given(_coord, _coord, _yaw, _coord, _coord, _yaw)
+def test_the_float_forms_are_compose_and_inverse_bit_for_bit(ax, ay, ayaw, bx, by, byaw):
+    a, b = Pose2(ax, ay, ayaw), Pose2(bx, by, byaw)
+    c, i = planar.compose(a, b), planar.inverse(a)
+    assert planar.compose_floats((ax, ay, ayaw), (bx, by, byaw)) == (c.x, c.y, c.yaw)
+    assert planar.inverse_floats((ax, ay, ayaw)) == (i.x, i.y, i.yaw)
 
 
 def test_yaw_from_quaternion():

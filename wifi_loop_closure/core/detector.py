@@ -43,11 +43,12 @@ from .fingerprint import Fingerprint
 from .map_contrast import MapContrast, measure_map_contrast
 from .map_store import WifiMap
 from .params import Config
+from .planar import compose_floats, inverse_floats
 from .relocaliser import Placement, Relocaliser, nearest_map_keyframe, placement_closure
 from .similarity import SimilarityModel
 from .thresholds import ADAPTIVE, AdaptiveThresholds
 from .types import Keyframe, LoopClosure
-from .verification import SequenceVerifier, _compose, _inverse, compose
+from .verification import SequenceVerifier, compose
 from .yaw_anchor import YawAnchors
 
 # Sessions are laid end to end on the candidate index's travel axis with this gap between
@@ -105,16 +106,16 @@ class _Suppressor:
         # verification); two closures agree when their corrections move c.to alike.
         # (SE(2) on float tuples: the arithmetic of compose/inverse, n^2 times per group)
         corr = [
-            _compose(
-                _compose(pose[c.from_id], (float(c.dx), float(c.dy), float(c.dyaw))),
-                _inverse(pose[c.to_id]),
+            compose_floats(
+                compose_floats(pose[c.from_id], (float(c.dx), float(c.dy), float(c.dyaw))),
+                inverse_floats(pose[c.to_id]),
             )
             for c in group
         ]
         out = np.zeros(n, dtype=int)
         for a, c in enumerate(group):
             pt = pose[c.to_id]
-            moved = np.array([_compose(corr[g], pt)[:2] for g in range(n)])
+            moved = np.array([compose_floats(corr[g], pt)[:2] for g in range(n)])
             out[a] = int((np.linalg.norm(moved - moved[a], axis=1) <= self.agreement_m).sum())
         return out
 

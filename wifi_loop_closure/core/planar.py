@@ -39,6 +39,19 @@ def inverse(a: Pose2) -> Pose2:
     return Pose2(-c * a.x - s * a.y, s * a.x - c * a.y, wrap_angle(-a.yaw))
 
 
+def compose_floats(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """`compose` on (x, y, yaw) floats: the same operations without Pose2 or array overhead,
+    for the verifier's and NMS's inner loops."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
+
+
+def inverse_floats(a: Sequence[float]) -> tuple[float, float, float]:
+    """`inverse` on (x, y, yaw) floats."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
+
+
 def between(a: Pose2, b: Pose2) -> Pose2:
     """Pose of b in the frame of a."""
     return compose(inverse(a), b)

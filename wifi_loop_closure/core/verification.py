@@ -32,7 +32,7 @@ import numpy as np
 
 from .alignment import RigidFit, fit_rigid_2d_unchecked
 from .params import VerificationParams
-from .planar import wrap_angle
+from .planar import compose_floats, inverse_floats, wrap_angle
 from .similarity import Encoded, SimilarityModel
 from .types import Keyframe, LoopClosure
 
@@ -54,21 +54,9 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def _compose(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
-    """`compose` on plain floats (the same operations, without array overhead)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
 def inverse(a: np.ndarray) -> np.ndarray:
     c, s = math.cos(a[2]), math.sin(a[2])
     return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2])])
-
-
-def _inverse(a: Sequence[float]) -> tuple[float, float, float]:
-    """`inverse` on plain floats."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
 
 
 @functools.lru_cache(maxsize=64)
@@ -359,7 +347,7 @@ class SequenceVerifier:
             there = np.column_stack([np.interp(a, arc, pj[:, 0]), np.interp(a, arc, pj[:, 1])])
             f = fit_rigid_2d_unchecked(fwd.q + there - here, fwd.p, fwd.wn)
             t = (float(f.translation[0]), float(f.translation[1]), f.angle)
-            rel.append(np.array(_compose(inv_i, _compose(t, pose_j))))
+            rel.append(np.array(compose_floats(inv_i, compose_floats(t, pose_j))))
         d = rel[0] - rel[1]
         d[2] = wrap_angle(d[2])
         off2 = ((pj[fwd.cols] - fwd.q[:, None, :]) ** 2).sum(axis=2)
@@ -391,7 +379,7 @@ class SequenceVerifier:
         along: tuple[np.ndarray, float, float, float] | None = None,
     ) -> LoopClosure:
         pi = kf_i.pose
-        inv_i = _inverse((float(pi.x), float(pi.y), float(pi.yaw)))
+        inv_i = inverse_floats((float(pi.x), float(pi.y), float(pi.yaw)))
         pose_j = (kf_j.pose.x, kf_j.pose.y, kf_j.pose.yaw)
         sc0, sc1 = float(fit.src_centroid[0]), float(fit.src_centroid[1])
 
@@ -402,7 +390,7 @@ class SequenceVerifier:
         def relative(theta: float, c0: float, c1: float) -> tuple[float, float, float]:
             # T(x) = R(theta)(x - sc) + c: parameters whose errors are uncorrelated. In
             # floats: the numeric Jacobian calls this 7 times per candidate, so the two
-            # compositions inv_i o (T o pose_j) are written out (_compose's operations in
+            # compositions inv_i o (T o pose_j) are written out (compose_floats' operations in
             # its order; T's yaw is theta, inv_i's cos/sin are the same every time)
             ct, st = math.cos(theta), math.sin(theta)
             tx, ty = c0 - (ct * sc0 - st * sc1), c1 - (st * sc0 + ct * sc1)
