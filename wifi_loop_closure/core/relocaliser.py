@@ -59,7 +59,7 @@ from .params import RelocalisationParams
 from .planar import between
 from .sequence_filter import Concentration, SequenceFilter
 from .types import Keyframe, LoopClosure, Pose2
-from .verification import SequenceVerifier, _spacing, stop_places
+from .verification import SequenceVerifier, median_spacing, stop_places
 
 # the latest keyframes (with candidates) that hypotheses are anchored on
 _ANCHORS = 3
@@ -638,7 +638,7 @@ def placement_closure(
         float(w.max()),
         len(w),
         float(placement.fit.residuals.mean()),
-        _spacing(placement.src),
+        median_spacing(placement.src),
     )
 
 

@@ -220,7 +220,7 @@ class SequenceVerifier:
             similarity,
             fwd.m,
             fwd.mean_res,
-            along[2] if along is not None and self.spacing_per_place else _spacing(pi, pj),
+            along[2] if along is not None and self.spacing_per_place else median_spacing(pi, pj),
             along,
         )
         # the yaw check needs only the forward fit, and fails more often than the
@@ -352,7 +352,7 @@ class SequenceVerifier:
         d[2] = wrap_angle(d[2])
         off2 = ((pj[fwd.cols] - fwd.q[:, None, :]) ** 2).sum(axis=2)
         spread = math.sqrt(float(fwd.wn @ ((fwd.s_cols * off2).sum(axis=1) / s_sum)))
-        return d / (2 * h), spread, _place_spacing(pi, pj), _spacing(pi, pj)
+        return d / (2 * h), spread, _place_spacing(pi, pj), median_spacing(pi, pj)
 
     def _consistent(self, fwd: _Alignment, bwd: _Alignment) -> bool:
         """T_ij o T_ji ~= identity on window i's matched track."""
@@ -572,7 +572,7 @@ def _per_place(track: np.ndarray, wn: np.ndarray) -> np.ndarray:
     return out
 
 
-def _spacing(*tracks: np.ndarray) -> float:
+def median_spacing(*tracks: np.ndarray) -> float:
     """Median odometry distance between consecutive keyframes over the given tracks (m)."""
     diffs = [np.diff(t, axis=0) for t in tracks if len(t) > 1]
     steps = [np.sqrt((d * d).sum(axis=1)) for d in diffs]  # np.linalg.norm(d, axis=1)
