@@ -9,7 +9,7 @@ from wifi_loop_closure.core.verification import (
     _ar1_inflation,
     _path_length,
     _place_spacing,
-    _spacing,
+    median_spacing,
 )
 
 
@@ -28,7 +28,7 @@ def test_ar1_inflation_grows_with_correlated_residuals():
 def test_spacing_and_path_length():
     a = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
     b = np.array([[0.0, 0.0], [0.0, 3.0], [0.0, 6.0], [0.0, 9.0]])
-    assert _spacing(a, b) == pytest.approx(3.0)  # median of 2, 2, 3, 3, 3
+    assert median_spacing(a, b) == pytest.approx(3.0)  # median of 2, 2, 3, 3, 3
     assert _path_length(b) == pytest.approx(9.0)
     assert _path_length(b[:1]) == 0.0
 
@@ -66,7 +66,7 @@ def test_place_spacing_counts_a_stop_as_one_place():
     xs = np.concatenate([2.0 * np.arange(4), np.full(12, 8.0), 8.0 + 2.0 * np.arange(1, 5)])
     track = np.column_stack([xs, np.zeros_like(xs)])
     track[4:16] += np.random.default_rng(1).normal(scale=0.01, size=(12, 2))  # odometry jitter
-    assert _spacing(track) < 0.1
+    assert median_spacing(track) < 0.1
     assert _place_spacing(track) == pytest.approx(2.0, rel=0.05)
     assert _place_spacing(track[:1]) == 0.0
 
