@@ -35,10 +35,11 @@ def pytest_configure(config: pytest.Config) -> None:
     if getattr(config.option, "timeout", "absent") is None and config.getini("timeout"):
         config.option.timeout = float(config.getini("timeout")) * SCALE
     # A ROS process killed earlier (a hang guard, a crashed run) leaves Fast DDS shared-memory
-    # ports whose held mutex makes every later rclpy.create_node spin forever, which no
-    # timeout can interrupt. The controller clears what no live process holds, once.
+    # files; one it left half-initialised makes every later rclpy.create_node spin forever,
+    # which no timeout can interrupt. The controller clears what no live process holds, and
+    # the lock-less ports and segments of earlier runs (a minute old), once.
     if not hasattr(config, "workerinput"):
-        config.stash[_SHM_CLEANED] = clean_stale()
+        config.stash[_SHM_CLEANED] = clean_stale(unused_older_than_s=60.0)
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:

@@ -4,6 +4,7 @@ import fcntl
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from hypothesis import given
@@ -91,5 +92,35 @@ def test_missing_directory_is_nothing_to_clean(tmp_path):
 
 def test_cli_reports_what_it_removed(tmp_path, capsys):
     _make(tmp_path, *_port_files(PORT))
-    assert main(["dds-clean", "--dir", str(tmp_path)]) == 0
+    assert main(["dds-clean", "--dir", str(tmp_path), "--unused-older-than", "-1"]) == 0
     assert "1 stale segments/ports removed (3 files), 0 in use" in capsys.readouterr().out
+
+
+def _age(shm: Path, names: tuple[str, ...], seconds: float) -> None:
+    t = time.time() - seconds
+    for name in names:
+        os.utime(shm / name, (t, t))
+
+
+def test_old_ports_and_segments_without_a_lock_file_go_when_asked(tmp_path):
+    old_port, fresh_port = _port_files("fastrtps_port11661"), _port_files("fastrtps_port12161")
+    old_port, fresh_port = old_port[:1] + old_port[2:], fresh_port[:1] + fresh_port[2:]  # no _el
+    orphan_mutex = ("sem.fastrtps_port7005_mutex",)
+    _make(tmp_path, *old_port, *fresh_port, *orphan_mutex, SEGMENT)
+    _age(tmp_path, old_port + orphan_mutex + (SEGMENT,), 120.0)
+    assert clean_stale(tmp_path).removed == []  # by default only what a lock file names
+    result = clean_stale(tmp_path, unused_older_than_s=60.0)
+    assert sorted(os.listdir(tmp_path)) == sorted(fresh_port)
+    assert result.unused == 3 and result.stale_objects == 3
+
+
+def test_an_old_port_with_a_held_lock_file_stays(tmp_path):
+    _make(tmp_path, *_port_files(PORT))
+    _age(tmp_path, _port_files(PORT), 3600.0)
+    holder = os.open(tmp_path / f"{PORT}_el", os.O_RDONLY)
+    fcntl.flock(holder, fcntl.LOCK_SH)
+    try:
+        result = clean_stale(tmp_path, unused_older_than_s=0.0)
+    finally:
+        os.close(holder)
+    assert sorted(os.listdir(tmp_path)) == sorted(_port_files(PORT)) and result.in_use == 1

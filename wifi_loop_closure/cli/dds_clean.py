@@ -21,11 +21,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "node then hangs at start). Files in use are left alone.",
     )
     p.add_argument("--dir", type=Path, default=SHM_DIR, help=f"shared-memory directory ({SHM_DIR})")
+    p.add_argument(
+        "--unused-older-than",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="also remove ports and segments without a lock file (no user) not modified for S "
+        "seconds (default 10; negative: never)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    result = clean_stale(args.dir)
+    older = args.unused_older_than
+    result = clean_stale(args.dir, unused_older_than_s=older if older >= 0 else None)
     print(
         f"dds-clean: {result.stale_objects} stale segments/ports removed "
         f"({len(result.removed)} files), {result.in_use} in use"
