@@ -605,9 +605,14 @@ class PoseGraphBackend:
         self._hold(graph, gtsam.Values(), loops=1)
         return ADDED
 
+    @property
+    def _loop_wait_keyframes(self) -> int:
+        """How long closures the estimate already satisfies may wait (keyframes; 0: never).
+        With update_every_keyframes 1 every closure goes at once, as that setting says."""
+        return self._p.loop_update_every_keyframes if self._p.update_every_keyframes > 1 else 0
+
     def _checks_agreement(self) -> bool:
-        waits = self._p.loop_update_every_keyframes and self._p.update_every_keyframes > 1
-        return bool(waits or self._p.loop_spacing_m > 0.0)
+        return bool(self._loop_wait_keyframes or self._p.loop_spacing_m > 0.0)
 
     def _next_to_a_loop(self, a: int, b: int) -> bool:
         """A loop factor in the graph already ties a keyframe within backend.loop_spacing_m
@@ -653,8 +658,7 @@ class PoseGraphBackend:
         graph.add(
             gtsam.BetweenFactorPose2(lc.from_id, lc.to_id, _gtsam_pose(rel), self._loop_noise(cov))
         )
-        waits = self._p.loop_update_every_keyframes and self._p.update_every_keyframes > 1
-        if waits:
+        if self._loop_wait_keyframes:
             if agrees is None:
                 agrees = self._agrees_with_estimate(lc, cov)
             if not agrees:
@@ -793,8 +797,7 @@ class PoseGraphBackend:
         have come since the first of them (their update takes what waits with them), and the
         keyframes in between go to iSAM2 every N as odometry."""
         n = self._p.update_every_keyframes
-        # N = 1 keeps its meaning: an update per keyframe and per closure
-        every_loops = self._p.loop_update_every_keyframes if n > 1 else 0
+        every_loops = self._loop_wait_keyframes
         agreeing, self._moving_loop = not self._moving_loop, False
         if every_loops and loops and not keyframes and not values.size() and agreeing:
             if not self._held_loop_graph.size():
